@@ -67,11 +67,23 @@ def _score(err: pd.Series, naive: pd.Series, ref: pd.Series) -> float:
     return float(100.0 * (n - e) / (n - r))
 
 
+def _shared_scenarios(df: pd.DataFrame) -> set[str]:
+    """The scenarios every estimator in ``df`` has a row for (ok or not)."""
+    sets = [set(g["scenario"]) for _, g in df.groupby("estimator")]
+    return set.intersection(*sets) if sets else set()
+
+
 def summary(df: pd.DataFrame) -> pd.DataFrame:
     """One row per estimator: counts, mean and median of the metrics (IRI error as an
     absolute value), the share of scenarios whose ISO 8608 class it got right, failures,
-    time, the rank (by median nRMSE, the reference not ranked) and the normalised score."""
+    time, the rank and the normalised score.
+
+    The rank is like for like: competitors (not the reference) are ordered by any failure,
+    then by median nRMSE on the scenarios that every estimator in ``df`` has a row for
+    (``shared_scenarios`` and ``nrmse_median_shared``), so an estimator run on an easier
+    subset cannot rank above one run on the whole suite."""
     ok = df[df["status"] == "ok"]
+    shared = _shared_scenarios(df)
     rows = []
     by_scn = {name: g.set_index("scenario")["nrmse"] for name, g in ok.groupby("estimator")}
     for name, g in df.groupby("estimator"):
@@ -88,6 +100,10 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
                 vals = vals.abs()
             row[f"{m}_mean"] = vals.mean()
             row[f"{m}_median"] = vals.median()
+        on_shared = g[g["scenario"].isin(shared)]
+        row["shared_scenarios"] = len(shared)
+        row["nrmse_median_shared"] = pd.to_numeric(
+            on_shared.loc[on_shared["status"] == "ok", "nrmse"], errors="coerce").median()
         row["wall_s_mean"] = pd.to_numeric(good["wall_s"], errors="coerce").mean()
         classes = good[["class_true", "class_est"]].dropna()
         classes = classes[classes["class_true"].astype(str) != ""]
@@ -106,10 +122,11 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     if out.empty:
         return out
-    # competitors ranked by (any failure, median nRMSE); the reference is not ranked
+    # competitors ranked by (any failure, median nRMSE) on the shared scenarios;
+    # the reference is not ranked
     out["_fail"] = out["failures"] > 0
     out["_ref"] = out["estimator"] == REFERENCE
-    out = out.sort_values(["_ref", "_fail", "nrmse_median"], na_position="last")
+    out = out.sort_values(["_ref", "_fail", "nrmse_median_shared"], na_position="last")
     out["rank"] = np.where(out["_ref"], np.nan, np.cumsum(~out["_ref"].to_numpy()))
     return out.drop(columns=["_fail", "_ref"]).reset_index(drop=True)
 
@@ -175,6 +192,7 @@ def render(df: pd.DataFrame, fmt: str = "md") -> str:
     if fmt == "csv":
         return df.to_csv(index=False)
     summ = summary(df)
+    n_shared = int(summ["shared_scenarios"].iloc[0]) if len(summ) else 0
     cols = ["rank", "estimator", "version", "score", "nrmse_median", "rmse_m_median",
             "param_error_pct_median", "iri_error_pct_median", "class_agreement_pct",
             "failures", "scenarios", "wall_s_mean"]
@@ -185,7 +203,8 @@ def render(df: pd.DataFrame, fmt: str = "md") -> str:
         parts = ["# roadbench leaderboard", "",
                  "Score: 100 = as good as the reference (MVE with the true vehicle), "
                  f"0 = as good as the naive `{NAIVE}` (median nRMSE over shared scenarios).",
-                 "", _markdown(_fmt(summ)), ""]
+                 f"Rank: failures last, then median nRMSE on the {n_shared} scenarios every "
+                 "estimator ran.", "", _markdown(_fmt(summ)), ""]
         for by, t in tables.items():
             parts += [f"## Median nRMSE by {by}", "", _markdown(_fmt(t.reset_index())), ""]
         if len(failures):
@@ -200,7 +219,8 @@ def render(df: pd.DataFrame, fmt: str = "md") -> str:
         body = [
             "<h1>roadbench leaderboard</h1>",
             f"<p>Score: 100 = as good as the reference (MVE with the true vehicle), 0 = as "
-            f"good as the naive <code>{NAIVE}</code>.</p>",
+            f"good as the naive <code>{NAIVE}</code>. Rank: failures last, then median "
+            f"nRMSE on the {n_shared} scenarios every estimator ran.</p>",
             _fmt(summ).to_html(index=False, border=0),
             imgs,
         ]

@@ -49,6 +49,22 @@ def test_score_is_100_at_reference_and_0_at_naive(tmp_path):
     assert s.loc["half", "iri_error_pct_median"] == pytest.approx(6.0)  # absolute
 
 
+def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
+    """An estimator run only on one scenario is ranked on that scenario against the
+    others' rows there, not on its own (easier) median."""
+    rows = [r for r in _rows() if r["estimator"] in ("reference", "mve-nominal", "good")]
+    good = [r for r in rows if r["estimator"] == "good"]
+    for r, v in zip(good, (0.01, 0.05, 0.05), strict=True):
+        r["nrmse"] = v  # own median 0.05, but 0.01 on the first scenario
+    rows.append(dict(rows[0], estimator="cherry", nrmse=0.02))  # first scenario only
+    s = summary(load_results(_store(tmp_path, rows))).set_index("estimator")
+    assert s.loc["good", "nrmse_median"] == pytest.approx(0.05)
+    assert s.loc["cherry", "nrmse_median"] == pytest.approx(0.02)  # would rank first
+    assert s.loc["good", "rank"] < s.loc["cherry", "rank"]
+    assert set(s["shared_scenarios"]) == {1}
+    assert "on the 1 scenarios every estimator ran" in render(load_results(tmp_path), "md")
+
+
 def test_formats(tmp_path):
     df = load_results(_store(tmp_path, _rows()))
     md = render(df, "md")
