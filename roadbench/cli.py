@@ -203,6 +203,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, timeout=args.timeout,
         memory_limit=int(args.memory_limit * 2**30) if args.memory_limit else None,
         cache=DriveCache(enabled=not args.no_cache), reference=not args.no_reference,
+        save_estimates=args.save_estimates,
         progress=not args.quiet,
     )
     print(
@@ -328,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-reference", action="store_true",
                      help="skip the reference rows (MVE with the true vehicle)")
     run.add_argument("--no-cache", action="store_true", help="do not use the drive cache")
+    run.add_argument("--save-estimates", action="store_true",
+                     help="keep each estimate (profile, parameters) as DIR/estimates/"
+                     "<estimator>/<scenario>.npz")
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     run.set_defaults(func=_cmd_run)
 

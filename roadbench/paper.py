@@ -184,37 +184,64 @@ def parameter_tables(df: pd.DataFrame) -> list[str]:
     return out
 
 
+#: Figs. 10 and 11 as printed: the RMSE "of the order of 1e-4 m" for classes A–C; "1e-4 to
+#: 1e-3 m" over speeds, the largest 1.1e-3 m at 25 m/s. Fig. 12: "well within 10 %".
+PAPER_FIG10_RMSE = 1e-4
+PAPER_FIG11_RANGE = (1e-4, 1e-3)
+PAPER_FIG11_MAX = 1.1e-3
+PAPER_FIG12_BOUND_PCT = 10.0
+
+
 def speed_class_tables(df: pd.DataFrame) -> list[str]:
-    """Figs. 10–12: RMSE by class (5 m/s) and by speed (class A), parameter errors by speed."""
+    """Figs. 10–12: RMSE by class (5 m/s) and by speed (class A), parameter errors by
+    speed, each with the paper's value and the ratio."""
     sections = []
     lines = ["### Fig. 10: roughness RMSE by class (J2, 5 m/s, 10 % noise, u8)", "",
-             "Paper: 'of the order of 1e-4 m' for A, B and C.", "",
-             "| class | roadbench RMSE (m) | nRMSE | reference RMSE (m) |", "|---|---|---|---|"]
+             "Paper: 'of the order of 1e-4 m' for A, B and C (the ratio is to 1e-4 m, an "
+             "order of magnitude). Profiles: `fig10_profiles.png`.", "",
+             "| class | paper RMSE (m) | roadbench RMSE (m) | ratio | nRMSE | reference RMSE (m) "
+             "|", "|---|---|---|---|---|---|"]
     for c in "ABC":
         rows = _case_rows(df, f"{c}-v5-n10-u8", "mve-cuckoo")
         ref = _case_rows(df, f"{c}-v5-n10-u8", "reference")
-        lines.append(f"| {c} | {_fmt_range(rows['rmse_m'])} | {_fmt_range(rows['nrmse'])} | "
+        ratio = float(np.median(rows["rmse_m"])) / PAPER_FIG10_RMSE if len(rows) else np.nan
+        lines.append(f"| {c} | ~{PAPER_FIG10_RMSE:.0e} | {_fmt_range(rows['rmse_m'])} | "
+                     f"{ratio:.3g}{_flag(ratio)} | {_fmt_range(rows['nrmse'])} | "
                      f"{_fmt_range(ref['rmse_m'])} |")
     sections.append("\n".join(lines))
+    lo, hi = PAPER_FIG11_RANGE
     lines = ["### Fig. 11: roughness RMSE by speed (J2, class A, 10 % noise, u8)", "",
-             "Paper: 1e-4 to 1e-3 m, the largest 1.1e-3 m at 25 m/s.", "",
-             "| speed (m/s) | roadbench RMSE (m) | nRMSE | reference RMSE (m) |",
-             "|---|---|---|---|"]
+             f"Paper: {lo:.0e} to {hi:.0e} m, the largest {PAPER_FIG11_MAX:.2g} m at 25 m/s; "
+             "the ratio is to 1.1e-3 m at 25 m/s and to the nearer end of the printed range "
+             "elsewhere (1 = inside it). Profiles: `fig11_profiles.png`.", "",
+             "| speed (m/s) | paper RMSE (m) | roadbench RMSE (m) | ratio | nRMSE | reference "
+             "RMSE (m) |", "|---|---|---|---|---|---|"]
     for v in (5, 10, 15, 20, 25):
         rows = _case_rows(df, f"A-v{v}-n10-u8", "mve-cuckoo")
         ref = _case_rows(df, f"A-v{v}-n10-u8", "reference")
-        lines.append(f"| {v} | {_fmt_range(rows['rmse_m'])} | {_fmt_range(rows['nrmse'])} | "
+        med = float(np.median(rows["rmse_m"])) if len(rows) else np.nan
+        if v == 25:
+            printed, ratio = f"{PAPER_FIG11_MAX:.2g}", med / PAPER_FIG11_MAX
+        else:
+            printed = f"{lo:.0e}–{hi:.0e}"
+            ratio = med / lo if med < lo else (med / hi if med > hi else 1.0)
+        lines.append(f"| {v} | {printed} | {_fmt_range(rows['rmse_m'])} | "
+                     f"{ratio:.3g}{_flag(ratio)} | {_fmt_range(rows['nrmse'])} | "
                      f"{_fmt_range(ref['rmse_m'])} |")
     sections.append("\n".join(lines))
     params = ["Mv", "Iv", "ks1", "cs1", "ks2", "cs2", "kt1", "kt2"]
     lines = ["### Fig. 12: parameter errors by speed (J2, class A, 10 % noise, u8)", "",
-             "Paper: all 'well within ... 10 %'. Median |error| (%) over seeds.", "",
-             "| speed (m/s) | " + " | ".join(params) + " |", "|---|" + "---|" * len(params)]
+             f"Paper: all 'well within ... {PAPER_FIG12_BOUND_PCT:g} %'. Median |error| (%) "
+             "over seeds; the ratio is the largest of them to 10 %.", "",
+             "| speed (m/s) | " + " | ".join(params) + " | largest / 10 % |",
+             "|---|" + "---|" * (len(params) + 1)]
     for v in (5, 10, 15, 20, 25):
         rows = _case_rows(df, f"A-v{v}-n10-u8", "mve-cuckoo")
-        cells = [f"{np.median(rows[f'err_{p}_pct'].abs()):.2g}" if len(rows) else "n/a"
-                 for p in params]
-        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+        meds = [float(np.median(rows[f"err_{p}_pct"].abs())) if len(rows) else np.nan
+                for p in params]
+        ratio = max(meds) / PAPER_FIG12_BOUND_PCT if len(rows) else np.nan
+        lines.append(f"| {v} | " + " | ".join(f"{m:.2g}" for m in meds)
+                     + f" | {ratio:.3g}{_flag(ratio)} |")
     sections.append("\n".join(lines))
     return sections
 
@@ -306,12 +333,67 @@ def profile_figure(panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
     return path
 
 
-FIG_CASES = [
-    ("Fig. 6(a): J1, no noise, u5", "A-v15-n0-u5-s0", "mve-cuckoo-j1"),
-    ("Fig. 6(b): J1, 10 % noise, u5", "A-v15-n10-u5-s0", "mve-cuckoo-j1"),
-    ("Fig. 7(a): J2, no noise, u8", "A-v15-n0-u8-s0", "mve-cuckoo"),
-    ("Fig. 7(b): J2, 10 % noise, u8", "A-v15-n10-u8-s0", "mve-cuckoo"),
-]
+#: The profile figures: file name → panels (title, scenario, estimator), seed 0.
+PROFILE_FIGURES: dict[str, list[tuple[str, str, str]]] = {
+    "fig6_7_profiles.png": [
+        ("Fig. 6(a): J1, no noise, u5", "A-v15-n0-u5-s0", "mve-cuckoo-j1"),
+        ("Fig. 6(b): J1, 10 % noise, u5", "A-v15-n10-u5-s0", "mve-cuckoo-j1"),
+        ("Fig. 7(a): J2, no noise, u8", "A-v15-n0-u8-s0", "mve-cuckoo"),
+        ("Fig. 7(b): J2, 10 % noise, u8", "A-v15-n10-u8-s0", "mve-cuckoo"),
+    ],
+    "fig10_profiles.png": [
+        (f"Fig. 10({k}): class {c}, 5 m/s, 10 % noise, J2 u8", f"{c}-v5-n10-u8-s0",
+         "mve-cuckoo") for k, c in zip("abc", "ABC", strict=True)
+    ],
+    "fig11_profiles.png": [
+        (f"Fig. 11({k}): {v} m/s, class A, 10 % noise, J2 u8", f"A-v{v}-n10-u8-s0",
+         "mve-cuckoo") for k, v in zip("abcde", (5, 10, 15, 20, 25), strict=True)
+    ],
+}
+#: Figs. 6 and 7: the printed roughness RMSE (m) of each panel, and its table case.
+FIG67: dict[str, tuple[str, float]] = {
+    "Fig. 6(a)": ("Table 5 (J1, no noise, u5)", 1.3e-4),
+    "Fig. 6(b)": ("Table 6 (J1, 10 % noise, u5)", 8.3e-4),
+    "Fig. 7(a)": ("Table 7 (J2, no noise, u8)", 1.6e-4),
+    "Fig. 7(b)": ("Table 7 (J2, 10 % noise, u8)", 1.6e-4),
+}
+
+
+def fig67_table(df: pd.DataFrame) -> str:
+    """Figs. 6 and 7: printed RMSE against roadbench's (median and range over seeds)."""
+    lines = ["### Figs. 6 and 7: estimated against actual roughness", "",
+             "The profiles (seed 0) are in `fig6_7_profiles.png`; the printed RMSE of each "
+             "panel against roadbench's over seeds.", "",
+             "| panel | case | paper RMSE (m) | roadbench RMSE (m) | ratio | reference (m) |",
+             "|---|---|---|---|---|---|"]
+    for panel, (case, printed) in FIG67.items():
+        stem, est = CASES[case]
+        rows, ref = _case_rows(df, stem, est), _case_rows(df, stem, "reference")
+        ratio = float(np.median(rows["rmse_m"])) / printed if len(rows) else np.nan
+        lines.append(f"| {panel} | `{est}` on `{stem}` | {printed:.2g} | "
+                     f"{_fmt_range(rows['rmse_m'])} | {ratio:.3g}{_flag(ratio)} | "
+                     f"{_fmt_range(ref['rmse_m'])} |")
+    return "\n".join(lines)
+
+
+def profile_panels(df_dir: Path, figure: str, cache: DriveCache | None,
+                   options: dict) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The panels of one profile figure: each estimate from the run's saved estimates
+    (``roadbench run --save-estimates``), or estimated again if it was not kept."""
+    from roadbench.plugins import get_estimator
+    from roadbench.runner import load_saved_estimate
+
+    panels = []
+    for title, sid, est in PROFILE_FIGURES[figure]:
+        task, truth = make_task(sid, cache)
+        saved = load_saved_estimate(df_dir, est, sid)
+        if saved is not None and saved[1].profile.shape == truth.profile.shape:
+            profile = saved[1].profile
+        else:
+            profile = np.asarray(get_estimator(est).cls(**options).estimate(task).profile)
+        panels.append((title, task.x, truth.profile, profile))
+    return panels
+
 
 EXPLANATIONS = """\
 ## Why roadbench and the paper differ
@@ -349,7 +431,6 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     ``budget`` overrides the estimators' evaluation budget (for quick checks).
     Returns the page's path."""
     from roadbench.leaderboard import load_results
-    from roadbench.plugins import get_estimator
     from roadbench.runner import run
     from roadbench.suites import suite_ids
 
@@ -362,7 +443,7 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     u5 = [i for i in ids if "-u5-" in i]
     u8 = [i for i in ids if "-u8-" in i]
     u0 = [i for i in ids if "-u0-" in i]
-    common = {"jobs": jobs, "cache": cache, "progress": progress}
+    common = {"jobs": jobs, "cache": cache, "progress": progress, "save_estimates": True}
     run(["mve-cuckoo-j1"], u5, runs, options={"mve-cuckoo-j1": opts}, **common)
     run(["mve-cuckoo"], u8, runs, options={"mve-cuckoo": opts}, **common)
     run([], u0, runs, **common)
@@ -371,12 +452,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     n = int(round((100.0 - 60.0) / (15.0 * 5e-4)))  # samples in the 40 m window
     t4["Er_eq35_m"] = t4["rmse_m"] / np.sqrt(n)
     figs = figures(df, out)
-    panels = []
-    for title, sid, est in FIG_CASES:
-        task, truth = make_task(sid, cache)
-        e = get_estimator(est).cls(**opts).estimate(task)
-        panels.append((title, task.x, truth.profile, np.asarray(e.profile)))
-    figs.append(profile_figure(panels, out / "fig6_7_profiles.png"))
+    for name in PROFILE_FIGURES:
+        figs.append(profile_figure(profile_panels(runs, name, cache, opts), out / name))
     lines = ["| combination | channels | roadbench RMSE (m) | roadbench E_r by eq. 35 (m) "
              "| paper E_r | RMSE / paper |", "|---|---|---|---|---|---|"]
     for _, r in t4.iterrows():
@@ -393,7 +470,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         f"{10 if fast else 100} noise samples)\n\n" + "\n".join(lines),
         "## Tables 5–8: parameter errors",
         *parameter_tables(df),
-        "## Figs. 10–12: classes and speeds",
+        "## Figs. 6, 7 and 10–12",
+        fig67_table(df),
         *speed_class_tables(df),
         "## Figures\n\n" + "\n".join(f"![{p.stem}]({p.name})" for p in figs),
         EXPLANATIONS,

@@ -15,13 +15,16 @@ the trusted parent: the floor an estimator could reach knowing the vehicle exact
 from __future__ import annotations
 
 import concurrent.futures as cf
+import json
 import os
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from roadbench._version import __version__
@@ -34,7 +37,8 @@ from roadbench.store import ResultsStore, row_key
 from roadbench.task import Task, Truth, make_task
 from roadbench.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
 
-__all__ = ["run", "RunSummary", "REFERENCE", "REFERENCE_VERSION", "reference_estimate"]
+__all__ = ["run", "RunSummary", "REFERENCE", "REFERENCE_VERSION", "reference_estimate",
+           "estimate_path", "load_saved_estimate"]
 
 REFERENCE = "reference"
 REFERENCE_VERSION = "1"
@@ -70,7 +74,49 @@ def _base_row(scenario: Scenario, name: str, version: str) -> dict[str, Any]:
     }
 
 
-def _finish(row: dict[str, Any], task: Task, truth: Truth, res: WorkerResult) -> dict[str, Any]:
+def estimate_path(out_dir: str | Path, estimator: str, scenario: str) -> Path:
+    """Where ``run(..., save_estimates=True)`` keeps an estimate: ``out_dir/estimates/
+    <estimator>/<scenario>.npz``."""
+    return Path(out_dir) / "estimates" / estimator / f"{scenario}.npz"
+
+
+def _save_estimate(path: Path, task: Task, est: Estimate, version: str) -> None:
+    """Atomically write an estimate: ``x`` (m), ``profile`` (N, 2) m, ``states`` if any,
+    and the parameters and version as JSON (no pickles)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"version": version, "scenario": task.scenario_id,
+            "parameters": {k: float(v) for k, v in est.parameters.items()}}
+    arrays = {"x": np.asarray(task.x), "profile": np.asarray(est.profile, float),
+              "meta": np.array(json.dumps(meta))}
+    if est.states is not None:
+        arrays["states"] = np.asarray(est.states, float)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_saved_estimate(out_dir: str | Path, estimator: str, scenario: str
+                        ) -> tuple[np.ndarray, Estimate] | None:
+    """``(x, estimate)`` saved by a run with ``save_estimates=True``, or None if absent or
+    unreadable."""
+    path = estimate_path(out_dir, estimator, scenario)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            states = z["states"] if "states" in z.files else None
+            return z["x"], Estimate(profile=z["profile"], parameters=meta["parameters"],
+                                    states=states)
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _finish(row: dict[str, Any], task: Task, truth: Truth, res: WorkerResult,
+            estimates_dir: Path | None = None) -> dict[str, Any]:
     row.update(wall_s=res.wall_s, cpu_s=res.cpu_s, error=res.error, status=res.status)
     if res.status == "ok":
         try:
@@ -80,6 +126,9 @@ def _finish(row: dict[str, Any], task: Task, truth: Truth, res: WorkerResult) ->
             return row
         row.update(score(task, truth, est))
         row["error"] = ""
+        if estimates_dir is not None and row["estimator"] != REFERENCE:
+            _save_estimate(estimate_path(estimates_dir, row["estimator"], row["scenario"]),
+                           task, est, row["version"])
     return row
 
 
@@ -121,13 +170,16 @@ def run(
     reference: bool = True,
     progress: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    save_estimates: bool = False,
 ) -> RunSummary:
     """Run ``estimators`` on ``scenarios``, appending scored rows to ``out_dir``.
 
     Resumable: rows whose key already has an ``ok`` row are skipped; failures are rerun.
     ``executor`` is ``"process"``, ``"dask"`` or any ``concurrent.futures.Executor``
     (whose ``submit`` accepts :func:`roadbench.worker.run_isolated`). ``timeout`` (s)
-    and ``memory_limit`` (bytes) apply per estimate. Returns a :class:`RunSummary`.
+    and ``memory_limit`` (bytes) apply per estimate. ``save_estimates`` keeps every
+    competitor's accepted estimate under ``out_dir/estimates`` (:func:`estimate_path`;
+    never the reference's, which is derived from the truth). Returns a :class:`RunSummary`.
     """
     t_start = time.perf_counter()
     scenarios = [Scenario.coerce(s) for s in scenarios]
@@ -137,6 +189,7 @@ def run(
     store = ResultsStore(out_dir)
     done = store.completed()
     options = options or {}
+    keep = Path(out_dir) if save_estimates else None
 
     pending: list[tuple[Scenario, str, str]] = []
     skipped = 0
@@ -205,10 +258,10 @@ def run(
                                   memory_limit)
                 futures[fut] = (row, task, truth)
             while len(futures) >= 4 * jobs:  # bound the tasks held in memory
-                _drain(futures, record, block=True)
-            _drain(futures, record, block=False)
+                _drain(futures, record, block=True, keep=keep)
+            _drain(futures, record, block=False, keep=keep)
         while futures:
-            _drain(futures, record, block=True)
+            _drain(futures, record, block=True, keep=keep)
     finally:
         if bar is not None:
             bar.close()
@@ -220,7 +273,7 @@ def run(
                       store.frame())
 
 
-def _drain(futures: dict, record: Callable, block: bool) -> None:
+def _drain(futures: dict, record: Callable, block: bool, keep: Path | None = None) -> None:
     """Record every finished future; with ``block``, first wait for at least one."""
     if not futures:
         return
@@ -232,5 +285,5 @@ def _drain(futures: dict, record: Callable, block: bool) -> None:
             res = fut.result()
         except Exception as exc:  # noqa: BLE001 - executor-level failure
             res = WorkerResult("failed", error=f"executor error: {type(exc).__name__}: {exc}")
-        record(_finish(row, task, truth, res))
+        record(_finish(row, task, truth, res, keep))
 

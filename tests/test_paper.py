@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from roadbench.cache import DriveCache
-from roadbench.paper import MVE_COMBINATIONS, reproduce, table4
+from roadbench.paper import MVE_COMBINATIONS, PROFILE_FIGURES, reproduce, table4
+from roadbench.runner import estimate_path
 
 
 def test_table4_known_vehicle_displacements_help(tmp_path_factory):
@@ -24,12 +25,22 @@ def test_fast_reproduction_writes_every_section(tmp_path, monkeypatch):
     monkeypatch.setenv("ROADBENCH_CACHE", str(tmp_path / "cache"))
     page = reproduce(tmp_path / "paper", jobs=2, fast=True, budget=300, progress=False)
     text = page.read_text()
-    for heading in ("Table 4", "Table 5", "Table 6", "Table 7", "Table 8", "Fig. 10",
-                    "Fig. 11", "Fig. 12", "Why roadbench and the paper differ"):
+    for heading in ("Table 4", "Table 5", "Table 6", "Table 7", "Table 8", "Figs. 6 and 7",
+                    "Fig. 10", "Fig. 11", "Fig. 12", "Why roadbench and the paper differ"):
         assert heading in text, heading
     for png in ("fig10_nrmse_by_class.png", "fig11_nrmse_by_speed.png",
-                "fig12_param_errors_by_speed.png", "fig6_7_profiles.png"):
+                "fig12_param_errors_by_speed.png", "fig6_7_profiles.png",
+                "fig10_profiles.png", "fig11_profiles.png"):
         assert (page.parent / png).stat().st_size > 10_000
+    # the profile figures come from the run's saved estimates, not from a second estimate
+    for _title, sid, est in PROFILE_FIGURES["fig11_profiles.png"]:
+        assert estimate_path(page.parent / "runs-fast", est, sid).exists()
+    # Figs. 6/7: each ratio is roadbench's median RMSE over the printed one
+    fig67 = re.findall(r"^\| (Fig\. [67]\([ab]\)) \| [^|]+ \| ([\d.e+-]+) \| ([\d.e+-]+)"
+                       r"[^|]*\| ([\d.e+-]+)", text, flags=re.M)
+    assert len(fig67) == 4
+    for _panel, printed, ours, ratio in fig67:
+        assert float(ratio) == pytest.approx(float(ours) / float(printed), rel=2e-2)
     # every parameter row carries a number for roadbench and a ratio
     rows = re.findall(r"^\| (Mv|Iv|ks1|cs1|cs2|ks2|kt1|kt2) \| ([\d.]+) \| ([^|]+) \| ([^|]+) \|",
                       text, flags=re.M)

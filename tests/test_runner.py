@@ -56,6 +56,29 @@ def test_rows_scores_and_reference(plugins, cache, tmp_path):
     assert np.all(zero["wall_s"] > 0) and np.all(np.isfinite(zero["cpu_s"]))
 
 
+def test_saved_estimates_rescore_to_the_rows(plugins, cache, tmp_path):
+    """A saved estimate, scored again in this process, gives its row's numbers (a second
+    path to the same scores); failures and the reference (truth-derived) are not kept."""
+    from roadbench.runner import estimate_path, load_saved_estimate
+    from roadbench.scoring import score
+    from roadbench.task import make_task
+
+    s = run(["mve-nominal", "t-raises"], TINY, tmp_path, jobs=2, cache=cache,
+            progress=False, save_estimates=True)
+    df = s.results.set_index(["estimator", "scenario"])
+    for sc in TINY:
+        task, truth = make_task(sc, cache)
+        x, est = load_saved_estimate(tmp_path, "mve-nominal", sc.id)
+        np.testing.assert_array_equal(x, task.x)
+        again = score(task, truth, est)
+        row = df.loc[("mve-nominal", sc.id)]
+        for m in ("rmse_m", "nrmse", "param_error_pct", "iri_error_pct"):
+            assert again[m] == pytest.approx(row[m], rel=1e-12, nan_ok=True)
+        assert set(est.parameters) == set(task.unknowns)
+        assert not estimate_path(tmp_path, REFERENCE, sc.id).exists()
+        assert load_saved_estimate(tmp_path, "t-raises", sc.id) is None
+
+
 FAULTS = {
     "t-raises": ("failed", "RuntimeError: deliberate failure"),
     "t-nan": ("invalid", "NaN"),
