@@ -9,6 +9,7 @@ than a factor of two.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,10 @@ MVE_COMBINATIONS: dict[str, tuple[str, ...]] = {
 #: Table 4 as printed (E_r, m). NOTES.md: the last row is very likely 1.17e-4.
 PAPER_TABLE4 = {"MVE I": 2.74e-4, "MVE II": 2.20e-4, "MVE III": 1.26e-4, "MVE IV": 1.22e-4,
                 "MVE V": 1.23e-4, "MVE VI": 1.17e-5}
+#: Table 4 as read (NOTES.md): the misprinted last row corrected; the ratio is to these.
+PAPER_TABLE4_READ = {**PAPER_TABLE4, "MVE VI": 1.17e-4}
+#: The paper's covariances (section 4.1): P = 10 I, Q = 0.1 I, R = 0.1 I (mixed units).
+PAPER_P, PAPER_Q, PAPER_R = 10.0, 0.1, 0.1
 
 
 def batched_mve(a, g, c, h, gains, y: np.ndarray, x0: np.ndarray) -> np.ndarray:
@@ -56,11 +61,15 @@ def batched_mve(a, g, c, h, gains, y: np.ndarray, x0: np.ndarray) -> np.ndarray:
 def table4(scenario: str = "A-v15-n10-u0-s0", n_samples: int = 100,
            cache: DriveCache | None = None, seed: int = 1000) -> pd.DataFrame:
     """Roughness error of the MVE with the known vehicle for each measurement combination,
-    over ``n_samples`` independent noise draws of the same drive.
+    over ``n_samples`` independent noise draws of the same drive (the same draws for both
+    covariance choices).
 
-    Reports the RMSE (mean-removed, both wheels) averaged over the draws, its spread,
-    and the paper's E_r. The paper's eq. (35) divides a root-sum-square by m, which is
-    not a length scale comparable with its other RMSE figures; we read E_r as the RMSE.
+    Columns: ``rmse_m`` (mean-removed, both wheels, averaged over the draws) and its
+    spread with roadbench's covariances (R = the noise variances, a tiny Q, the task's
+    prior); ``rmse_paper_cov_m`` with the paper's P = 10 I, Q = 0.1 I, R = 0.1 I; the
+    printed E_r and ``ratio`` = ``rmse_m`` / E_r as read (MVE VI corrected, NOTES.md).
+    The paper's eq. (35) divides a root-sum-square by m, which is not a length scale
+    comparable with its other RMSE figures; we read E_r as the RMSE. All lengths in m.
     """
     task, truth = make_task(Scenario.parse(scenario), cache)
     vehicle = truth.vehicle
@@ -72,25 +81,34 @@ def table4(scenario: str = "A-v15-n10-u0-s0", n_samples: int = 100,
     for label, channels in MVE_COMBINATIONS.items():
         c, h = vehicle.measurement(list(channels))
         clean_full = clean_channels(truth.drive, channels)
-        r = np.diag(noise_std(task, channels) ** 2)
-        gains = mve_gains(a, g, c, h, np.eye(8) * Q_DEFAULT, r, task.x0_cov, i1 - i0)
         ys = np.stack([
             add_noise(clean_full, task.noise_pct, rng)[0][i0:i1] for _ in range(n_samples)
         ], axis=2)
-        d = batched_mve(a, g, c, h, gains, ys, task.x0_mean)
-        err = d - truth.profile[:, :, None]
-        err -= err.mean(axis=0, keepdims=True)
-        rmse = np.sqrt(np.mean(err**2, axis=0)).mean(axis=0)  # (B,)
+        r = np.diag(noise_std(task, channels) ** 2)
+        ours = mve_gains(a, g, c, h, np.eye(8) * Q_DEFAULT, r, task.x0_cov, i1 - i0)
+        papers = mve_gains(a, g, c, h, PAPER_Q * np.eye(8), PAPER_R * np.eye(len(channels)),
+                           PAPER_P * np.eye(8), i1 - i0)
+        rmse, rmse_paper = (_draw_rmse(batched_mve(a, g, c, h, gains, ys, task.x0_mean),
+                                       truth.profile) for gains in (ours, papers))
         rows.append({
             "combination": label,
             "channels": " ".join(channels),
             "rmse_m": float(rmse.mean()),
             "rmse_std_m": float(rmse.std(ddof=1)) if n_samples > 1 else float("nan"),
+            "rmse_paper_cov_m": float(rmse_paper.mean()),
             "paper_Er_m": PAPER_TABLE4[label],
+            "paper_Er_read_m": PAPER_TABLE4_READ[label],
         })
     df = pd.DataFrame(rows)
-    df["ratio"] = df["rmse_m"] / df["paper_Er_m"]
+    df["ratio"] = df["rmse_m"] / df["paper_Er_read_m"]
     return df
+
+
+def _draw_rmse(d: np.ndarray, profile: np.ndarray) -> np.ndarray:
+    """Mean-removed RMSE (m) per draw of estimates ``d`` (N, 2, B), averaged over wheels."""
+    err = d - profile[:, :, None]
+    err -= err.mean(axis=0, keepdims=True)
+    return np.sqrt(np.mean(err**2, axis=0)).mean(axis=0)
 
 
 def write_page(path: str | Path, sections: list[str]) -> Path:
@@ -119,6 +137,8 @@ PAPER_PARAMS: dict[str, dict[str, float]] = {
                                            "ks2": 2.81, "cs2": 4.53, "kt1": 0.01,
                                            "kt2": 2.75},
 }
+#: The J1W objective (not in the paper), shown next to the paper's J2 on the u8 cases.
+ALTERNATIVE = "mve-cuckoo-w"
 #: Which scenarios (id without the seed) and estimator each case is.
 CASES: dict[str, tuple[str, str]] = {
     "Table 5 (J1, no noise, u5)": ("A-v15-n0-u5", "mve-cuckoo-j1"),
@@ -156,30 +176,50 @@ def _flag(ratio: float) -> str:
     return " **×2+**" if np.isfinite(ratio) and (ratio > 2 or ratio < 0.5) else ""
 
 
+def _in_range(values: pd.Series, printed: float) -> str:
+    v = values.dropna().to_numpy(float)
+    return "yes" if v.size and v.min() <= printed <= v.max() else "no"
+
+
 def parameter_tables(df: pd.DataFrame) -> list[str]:
     """Markdown sections for Tables 5–8: paper vs roadbench (median and range of |error|
-    over seeds) and the ratio, plus the roughness RMSE where the paper prints one."""
+    over seeds), the ratio, whether the printed value lies inside roadbench's range over
+    seeds, and for the J2 cases the J1W alternative (``mve-cuckoo-w``); plus the roughness
+    RMSE where the paper prints one."""
     out = []
     for case, printed in PAPER_PARAMS.items():
         stem, est = CASES[case]
         rows = _case_rows(df, stem, est)
         ref = _case_rows(df, stem, "reference")
+        alt = _case_rows(df, stem, ALTERNATIVE) if est == "mve-cuckoo" else rows.iloc[:0]
+        head = ["parameter", "paper", f"`{est}` median (range)", "ratio", "paper in range"]
+        if len(alt):
+            head += [f"`{ALTERNATIVE}` (J1W) median (range)", "ratio"]
         lines = [f"### {case}", "",
                  f"`{est}` on `{stem}-s*` ({len(rows)} seed(s)); |error| in %.", "",
-                 "| parameter | paper | roadbench median (range) | ratio |", "|---|---|---|---|"]
+                 "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+        def cells(vals: pd.Series, val: float) -> list[str]:
+            ratio = float(np.median(vals)) / val if len(vals) else np.nan
+            return [_fmt_range(vals), f"{ratio:.3g}{_flag(ratio)}"]
+
         for p, val in printed.items():
             col = f"err_{p}_pct"
             ours = rows[col].abs() if col in rows else pd.Series(dtype=float)
-            ratio = float(np.median(ours)) / val if len(ours) else np.nan
-            lines.append(f"| {p} | {val:g} | {_fmt_range(ours)} | {ratio:.3g}{_flag(ratio)} |")
+            line = [p, f"{val:g}", *cells(ours, val), _in_range(ours, val)]
+            if len(alt):
+                line += cells(alt[col].abs(), val)
+            lines.append("| " + " | ".join(line) + " |")
         if case in PAPER_RMSE and len(rows):
-            r = float(np.median(rows["rmse_m"]))
-            ratio = r / PAPER_RMSE[case]
-            lines.append(f"| roughness RMSE (m) | {PAPER_RMSE[case]:.2g} | "
-                         f"{_fmt_range(rows['rmse_m'])} | {ratio:.3g}{_flag(ratio)} |")
+            val = PAPER_RMSE[case]
+            line = ["roughness RMSE (m)", f"{val:.2g}", *cells(rows["rmse_m"], val),
+                    _in_range(rows["rmse_m"], val)]
+            if len(alt):
+                line += cells(alt["rmse_m"], val)
+            lines.append("| " + " | ".join(line) + " |")
         if len(ref):
             lines.append(f"| reference RMSE (m), true vehicle | | {_fmt_range(ref['rmse_m'])} "
-                         "| |")
+                         "|" + " |" * (len(head) - 3))
         out.append("\n".join(lines))
     return out
 
@@ -192,62 +232,83 @@ PAPER_FIG11_MAX = 1.1e-3
 PAPER_FIG12_BOUND_PCT = 10.0
 
 
+PARAMS8 = ["Mv", "Iv", "ks1", "cs1", "ks2", "cs2", "kt1", "kt2"]
+#: Figs. 10 and 11: (label, scenario stem) of each point.
+FIG10_POINTS = [(c, f"{c}-v5-n10-u8") for c in "ABC"]
+FIG11_POINTS = [(str(v), f"A-v{v}-n10-u8") for v in (5, 10, 15, 20, 25)]
+
+
+def _median(rows: pd.DataFrame, col: str) -> float:
+    return float(np.median(rows[col])) if len(rows) else np.nan
+
+
+def _fig11_ratio(label: str, med: float) -> tuple[str, float]:
+    """Fig. 11's printed value at a speed and the ratio to it (1 = inside the range)."""
+    lo, hi = PAPER_FIG11_RANGE
+    if not np.isfinite(med):
+        return (f"{PAPER_FIG11_MAX:.2g}" if label == "25" else f"{lo:.0e}–{hi:.0e}"), np.nan
+    if label == "25":
+        return f"{PAPER_FIG11_MAX:.2g}", med / PAPER_FIG11_MAX
+    return f"{lo:.0e}–{hi:.0e}", med / lo if med < lo else (med / hi if med > hi else 1.0)
+
+
+def _rmse_table(df: pd.DataFrame, points: list[tuple[str, str]], key: str,
+                printed: Callable[[str, float], tuple[str, float]]) -> list[str]:
+    """Rows of an RMSE-by-point table: paper, J2 and J1W RMSE with ratios, reference."""
+    lines = [f"| {key} | paper RMSE (m) | `mve-cuckoo` (J2) RMSE (m) | ratio | nRMSE | "
+             f"`{ALTERNATIVE}` (J1W) RMSE (m) | ratio | reference RMSE (m) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, stem in points:
+        j2, alt = _case_rows(df, stem, "mve-cuckoo"), _case_rows(df, stem, ALTERNATIVE)
+        ref = _case_rows(df, stem, "reference")
+        shown, r2 = printed(label, _median(j2, "rmse_m"))
+        _, rw = printed(label, _median(alt, "rmse_m"))
+        lines.append(f"| {label} | {shown} | {_fmt_range(j2['rmse_m'])} | {r2:.3g}{_flag(r2)} "
+                     f"| {_fmt_range(j2['nrmse'])} | {_fmt_range(alt['rmse_m'])} | "
+                     f"{rw:.3g}{_flag(rw)} | {_fmt_range(ref['rmse_m'])} |")
+    return lines
+
+
 def speed_class_tables(df: pd.DataFrame) -> list[str]:
     """Figs. 10–12: RMSE by class (5 m/s) and by speed (class A), parameter errors by
-    speed, each with the paper's value and the ratio."""
-    sections = []
-    lines = ["### Fig. 10: roughness RMSE by class (J2, 5 m/s, 10 % noise, u8)", "",
+    speed, each with the paper's value and the ratio, for J2 and J1W."""
+    fig10 = ["### Fig. 10: roughness RMSE by class (5 m/s, 10 % noise, u8)", "",
              "Paper: 'of the order of 1e-4 m' for A, B and C (the ratio is to 1e-4 m, an "
              "order of magnitude). Profiles: `fig10_profiles.png`.", "",
-             "| class | paper RMSE (m) | roadbench RMSE (m) | ratio | nRMSE | reference RMSE (m) "
-             "|", "|---|---|---|---|---|---|"]
-    for c in "ABC":
-        rows = _case_rows(df, f"{c}-v5-n10-u8", "mve-cuckoo")
-        ref = _case_rows(df, f"{c}-v5-n10-u8", "reference")
-        ratio = float(np.median(rows["rmse_m"])) / PAPER_FIG10_RMSE if len(rows) else np.nan
-        lines.append(f"| {c} | ~{PAPER_FIG10_RMSE:.0e} | {_fmt_range(rows['rmse_m'])} | "
-                     f"{ratio:.3g}{_flag(ratio)} | {_fmt_range(rows['nrmse'])} | "
-                     f"{_fmt_range(ref['rmse_m'])} |")
-    sections.append("\n".join(lines))
+             *_rmse_table(df, FIG10_POINTS, "class",
+                          lambda _c, m: (f"~{PAPER_FIG10_RMSE:.0e}", m / PAPER_FIG10_RMSE))]
     lo, hi = PAPER_FIG11_RANGE
-    lines = ["### Fig. 11: roughness RMSE by speed (J2, class A, 10 % noise, u8)", "",
+    fig11 = ["### Fig. 11: roughness RMSE by speed (class A, 10 % noise, u8)", "",
              f"Paper: {lo:.0e} to {hi:.0e} m, the largest {PAPER_FIG11_MAX:.2g} m at 25 m/s; "
              "the ratio is to 1.1e-3 m at 25 m/s and to the nearer end of the printed range "
              "elsewhere (1 = inside it). Profiles: `fig11_profiles.png`.", "",
-             "| speed (m/s) | paper RMSE (m) | roadbench RMSE (m) | ratio | nRMSE | reference "
-             "RMSE (m) |", "|---|---|---|---|---|---|"]
-    for v in (5, 10, 15, 20, 25):
-        rows = _case_rows(df, f"A-v{v}-n10-u8", "mve-cuckoo")
-        ref = _case_rows(df, f"A-v{v}-n10-u8", "reference")
-        med = float(np.median(rows["rmse_m"])) if len(rows) else np.nan
-        if v == 25:
-            printed, ratio = f"{PAPER_FIG11_MAX:.2g}", med / PAPER_FIG11_MAX
-        else:
-            printed = f"{lo:.0e}–{hi:.0e}"
-            ratio = med / lo if med < lo else (med / hi if med > hi else 1.0)
-        lines.append(f"| {v} | {printed} | {_fmt_range(rows['rmse_m'])} | "
-                     f"{ratio:.3g}{_flag(ratio)} | {_fmt_range(rows['nrmse'])} | "
-                     f"{_fmt_range(ref['rmse_m'])} |")
-    sections.append("\n".join(lines))
-    params = ["Mv", "Iv", "ks1", "cs1", "ks2", "cs2", "kt1", "kt2"]
-    lines = ["### Fig. 12: parameter errors by speed (J2, class A, 10 % noise, u8)", "",
+             *_rmse_table(df, FIG11_POINTS, "speed (m/s)", _fig11_ratio)]
+    fig12 = ["### Fig. 12: parameter errors by speed (class A, 10 % noise, u8)", "",
              f"Paper: all 'well within ... {PAPER_FIG12_BOUND_PCT:g} %'. Median |error| (%) "
              "over seeds; the ratio is the largest of them to 10 %.", "",
-             "| speed (m/s) | " + " | ".join(params) + " | largest / 10 % |",
-             "|---|" + "---|" * (len(params) + 1)]
-    for v in (5, 10, 15, 20, 25):
-        rows = _case_rows(df, f"A-v{v}-n10-u8", "mve-cuckoo")
-        meds = [float(np.median(rows[f"err_{p}_pct"].abs())) if len(rows) else np.nan
-                for p in params]
-        ratio = max(meds) / PAPER_FIG12_BOUND_PCT if len(rows) else np.nan
-        lines.append(f"| {v} | " + " | ".join(f"{m:.2g}" for m in meds)
-                     + f" | {ratio:.3g}{_flag(ratio)} |")
-    sections.append("\n".join(lines))
-    return sections
+             "| objective | speed (m/s) | " + " | ".join(PARAMS8) + " | largest / 10 % |",
+             "|---|---|" + "---|" * (len(PARAMS8) + 1)]
+    for est, label in (("mve-cuckoo", "J2"), (ALTERNATIVE, "J1W")):
+        for v, stem in FIG11_POINTS:
+            rows = _case_rows(df, stem, est)
+            meds = [float(np.median(rows[f"err_{p}_pct"].abs())) if len(rows) else np.nan
+                    for p in PARAMS8]
+            ratio = max(meds) / PAPER_FIG12_BOUND_PCT if len(rows) else np.nan
+            if not len(rows):
+                continue
+            fig12.append(f"| {label} | {v} | " + " | ".join(f"{m:.2g}" for m in meds)
+                         + f" | {ratio:.3g}{_flag(ratio)} |")
+    return ["\n".join(fig10), "\n".join(fig11), "\n".join(fig12)]
+
+
+#: The estimators drawn in Figs. 10–12, with their line styles.
+FIG_ESTIMATORS = (("mve-cuckoo", "J2 (mve-cuckoo)", "o-"),
+                  (ALTERNATIVE, f"J1W ({ALTERNATIVE})", "s-"),
+                  ("reference", "reference (true vehicle)", "k--"))
 
 
 def figures(df: pd.DataFrame, directory: Path) -> list[Path]:
-    """Figs. 10–12 drawn like the paper's, from the run results."""
+    """Figs. 10(d), 11(f) and 12 drawn like the paper's, from the run results."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -255,50 +316,40 @@ def figures(df: pd.DataFrame, directory: Path) -> list[Path]:
 
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    fig, ax = plt.subplots(figsize=(5, 3.5), constrained_layout=True)
-    for est, style in (("mve-cuckoo", "o-"), ("reference", "k--")):
-        med = [np.median(_case_rows(df, f"{c}-v5-n10-u8", est)["nrmse"]) if len(
-            _case_rows(df, f"{c}-v5-n10-u8", est)) else np.nan for c in "ABC"]
-        ax.plot(list("ABC"), med, style, label=est)
-    ax.set_xlabel("ISO 8608 class")
-    ax.set_ylabel("normalised RMSE")
-    ax.set_title("Fig. 10(d): 5 m/s, 10 % noise, u8")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    paths.append(directory / "fig10_nrmse_by_class.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    for points, xlabel, title, name in (
+        (FIG10_POINTS, "ISO 8608 class", "Fig. 10(d): 5 m/s, 10 % noise, u8",
+         "fig10_nrmse_by_class.png"),
+        (FIG11_POINTS, "speed (m/s)", "Fig. 11(f): class A, 10 % noise, u8",
+         "fig11_nrmse_by_speed.png"),
+    ):
+        fig, ax = plt.subplots(figsize=(5, 3.5), constrained_layout=True)
+        for est, label, style in FIG_ESTIMATORS:
+            med = [_median(_case_rows(df, stem, est), "nrmse") for _, stem in points]
+            ax.plot([p for p, _ in points], med, style, label=label)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("normalised RMSE")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        paths.append(directory / name)
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
 
-    speeds = [5, 10, 15, 20, 25]
-    fig, ax = plt.subplots(figsize=(5, 3.5), constrained_layout=True)
-    for est, style in (("mve-cuckoo", "o-"), ("reference", "k--")):
-        med = []
-        for v in speeds:
-            rows = _case_rows(df, f"A-v{v}-n10-u8", est)
-            med.append(np.median(rows["nrmse"]) if len(rows) else np.nan)
-        ax.plot(speeds, med, style, label=est)
-    ax.set_xlabel("speed (m/s)")
-    ax.set_ylabel("normalised RMSE")
-    ax.set_title("Fig. 11(f): class A, 10 % noise, u8")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    paths.append(directory / "fig11_nrmse_by_speed.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
-
-    params = ["Mv", "Iv", "ks1", "cs1", "ks2", "cs2", "kt1", "kt2"]
-    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
-    width = 0.8 / len(speeds)
-    for i, v in enumerate(speeds):
-        rows = _case_rows(df, f"A-v{v}-n10-u8", "mve-cuckoo")
-        vals = [np.median(rows[f"err_{p}_pct"].abs()) if len(rows) else np.nan
-                for p in params]
-        ax.bar(np.arange(len(params)) + i * width, vals, width, label=f"{v} m/s")
-    ax.axhline(10, color="k", ls=":", lw=0.8)
-    ax.set_xticks(np.arange(len(params)) + 0.4 - width / 2, params)
-    ax.set_ylabel("|error| (%)")
-    ax.set_title("Fig. 12: parameter errors by speed (class A, 10 % noise)")
-    ax.legend(fontsize=7, ncols=5)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, sharey=True,
+                             constrained_layout=True)
+    width = 0.8 / len(FIG11_POINTS)
+    for ax, (est, label, _) in zip(axes, FIG_ESTIMATORS[:2], strict=True):
+        for i, (v, stem) in enumerate(FIG11_POINTS):
+            rows = _case_rows(df, stem, est)
+            vals = [float(np.median(rows[f"err_{p}_pct"].abs())) if len(rows) else np.nan
+                    for p in PARAMS8]
+            ax.bar(np.arange(len(PARAMS8)) + i * width, vals, width, label=f"{v} m/s")
+        ax.axhline(PAPER_FIG12_BOUND_PCT, color="k", ls=":", lw=0.8)
+        ax.set_ylabel("|error| (%)")
+        ax.set_title(f"Fig. 12, {label}: median over seeds (dotted: the paper's 10 %)",
+                     fontsize=9)
+    axes[0].legend(fontsize=7, ncols=5)
+    axes[-1].set_xticks(np.arange(len(PARAMS8)) + 0.4 - width / 2, PARAMS8)
     paths.append(directory / "fig12_param_errors_by_speed.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
@@ -395,29 +446,95 @@ def profile_panels(df_dir: Path, figure: str, cache: DriveCache | None,
     return panels
 
 
+def frequency_targets(cache: DriveCache | None, seeds: set[int]) -> str:
+    """J2's frequency term, checked: the natural frequencies read from the record's FFT
+    peaks (what J2 fits) against the worn vehicle's true damped frequencies (Hz)."""
+    from roadbench.objectives import fft_natural_frequencies
+
+    lines = ["### J2's frequency targets against the truth", "",
+             "What J2 fits (FFT peaks of the accelerations over the whole record, "
+             "`roadbench.objectives.fft_natural_frequencies`) against the true damped "
+             "natural frequencies of the worn vehicle, on the Table 7 scenarios. An error of "
+             "a few percent in a target is an error of twice as much in a stiffness.", "",
+             "| scenario | FFT peaks (Hz) | true (Hz) | error (%) |", "|---|---|---|---|"]
+    for noise in (0, 10):
+        for seed in sorted(seeds):
+            sid = f"A-v15-n{noise}-u8-s{seed}"
+            task, truth = make_task(sid, cache)
+            fft = fft_natural_frequencies(task.record, task.dt, task.nominal)
+            true = truth.vehicle.natural_frequencies(damped=True)
+            err = 100.0 * (fft - true) / true
+            lines.append(f"| {sid} | {', '.join(f'{f:.3f}' for f in fft)} | "
+                         f"{', '.join(f'{f:.3f}' for f in true)} | "
+                         f"{', '.join(f'{e:+.1f}' for e in err)} |")
+    return "\n".join(lines)
+
+
+def class_scaling(df: pd.DataFrame) -> str:
+    """Fig. 10 / Table 8: RMSE ratios between classes at the same seed (an exact factor 2
+    per class if the problem only scales)."""
+    lines = ["### Roughness class is a scale here", "",
+             "RMSE ratio between neighbouring classes, same seeds (5 m/s, 10 % noise, u8); "
+             "ISO 8608 classes differ by 4 in G_d, so 2 in amplitude.", "",
+             "| estimator | B / A | C / B |", "|---|---|---|"]
+    for est, _, _ in FIG_ESTIMATORS:
+        rmse = {c: _case_rows(df, stem, est).set_index("seed")["rmse_m"]
+                for c, stem in FIG10_POINTS}
+        cells = []
+        for lo, hi in (("A", "B"), ("B", "C")):
+            r = (rmse[hi] / rmse[lo]).dropna()
+            cells.append(_fmt_range(r, digits=4))
+        lines.append(f"| `{est}` | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
 EXPLANATIONS = """\
 ## Why roadbench and the paper differ
 
-- **Parameter errors.** The paper reports one run on one road with the nominal vehicle
-  as the truth and the optimiser's search started around it. roadbench's scenarios drive
-  a *worn* vehicle (every unknown 0.8–1.2 × nominal, drawn per seed) that the estimator
-  must find in 0.6–1.4 × nominal, and report the median and range over seeds. Errors of
-  a few tenths of a percent in the paper are therefore not comparable one to one; a
-  ratio far above 2 on a parameter the objective is flat in (NOTES.md: J1 barely moves
-  with kt; the dampers and ks2 are weakly observable) is expected.
+- **Parameter errors (all tables).** The paper reports one run on one road with the
+  nominal vehicle as the truth and the optimiser's search started around it. roadbench's
+  scenarios drive a *worn* vehicle (every unknown 0.8–1.2 × nominal, drawn per seed) that
+  the estimator must find in 0.6–1.4 × nominal, and report the median and range over
+  seeds. A single printed value of a few tenths of a percent is one draw from such a
+  spread: the column "paper in range" says whether it falls inside roadbench's range over
+  the seeds, which is the fair test for Tables 5 and 6 (J1, u5), where roadbench's errors
+  are of the paper's size (below 1 % without noise, a few % with 10 % noise).
+- **Tables 7, 8 and Fig. 12 (the paper's J2 on eight unknowns): not reproduced.** J1 is
+  exactly blind to a common scale of the body and suspension parameters and nearly blind
+  to the tyre stiffnesses (NOTES.md); only J2's frequency term fixes those directions, and
+  its targets, FFT peaks of a record of about 9 s (140 m at 15 m/s), are a few percent off
+  at the wheel-hop modes (table above). The optimiser then lands 5–50 % off. The
+  paper's sub-percent errors for eight parameters are not reachable with J2 as specified
+  on a record this short; roadbench's J1W objective (`mve-cuckoo-w`, not in the paper:
+  the rear wheel must see the front wheel's road one wheelbase later) depends on exactly
+  the directions J1 cannot see and is shown next to J2: its errors are mostly of the order
+  the paper prints. The kt2 error left is physical: from vehicle data alone the tyre and
+  the pavement compliance in series are what is identifiable.
 - **Roughness RMSE.** roadbench scores the profile under each wheel against the true
   roughness after removing the mean difference; the estimate is the road input, which
   includes the pavement's dynamic deflection (the paper's eq. 3 unknown input), so part
   of the error is the interaction the paper neglects (its section 5.1). The reference
-  row (MVE with the true vehicle) shows the floor of this definition.
+  row (MVE with the true vehicle) shows the floor of this definition. Where roadbench's
+  J1 RMSE is *lower* than the paper's (Tables 5 and 6), the covariances below explain it.
 - **Covariances.** The paper's P = 10 I, Q = 0.1 I, R = 0.1 I mix units; roadbench uses
-  R from the stated noise level and a tiny Q (NOTES.md: 4.4e-4 against 1.2e-4 m).
-- **Table 4.** Eq. (35) divides a root-sum-square by the number of samples m, which
-  makes E_r scale like RMSE/√m and is not comparable with the paper's other RMSE
-  values; the table shows roadbench's RMSE and E_r computed literally by eq. (35). The
-  paper's MVE VI entry 1.17e-5 is very likely 1.17e-4 (NOTES.md). The combinations
-  without axle displacements (I–III) cannot fix the low-frequency road (double
-  integration of accelerations drifts), hence their large mean-removed RMSE here.
+  R from the stated noise level and a tiny Q. Table 4's column "with the paper's P, Q, R"
+  shows the effect with the true vehicle (MVE VI: about 4× the RMSE).
+- **Table 4.** The printed MVE VI entry 1.17e-5 is very likely 1.17e-4 (NOTES.md); read
+  so, roadbench matches it. Eq. (35) divides a root-sum-square by the number of samples m,
+  which makes E_r scale like RMSE/√m; computed literally (last column) it matches no
+  printed entry either, so E_r is read as the RMSE. The combinations without both axle
+  displacements (I–V) leave the low-frequency road of at least one wheel to double
+  integration of accelerations, which drifts: their mean-removed RMSE is millimetres with
+  either covariance choice, where the paper prints 1.2–2.7e-4 m. The paper's ranking
+  (VI best by far) is reproduced; its values for I–V are not, and we could not find a
+  reading of eq. (35) or of the covariances that gives them.
+- **Fig. 10 and Table 8 (classes).** The vehicle is linear and the noise is a percentage
+  of each channel's RMS, so with the same seed (the same road shape and the same worn
+  vehicle) class B is class A scaled by 2 and class C by 4, up to the small nonlinearity
+  of the foundation: the estimator faces the same problem, its parameter errors are the
+  same, and its RMSE doubles per class (table above). The paper's differences between
+  classes come from different road realisations. Its 'order of 1e-4 m' is met by class A;
+  B and C are 2 and 4 times that by construction.
 - **Table 5.** Only the first of its five unknown combinations is a scenario id (u5 =
   {Mv, Iv, ks1, cs1, cs2}); the other four are not reproduced.
 """
@@ -445,7 +562,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     u0 = [i for i in ids if "-u0-" in i]
     common = {"jobs": jobs, "cache": cache, "progress": progress, "save_estimates": True}
     run(["mve-cuckoo-j1"], u5, runs, options={"mve-cuckoo-j1": opts}, **common)
-    run(["mve-cuckoo"], u8, runs, options={"mve-cuckoo": opts}, **common)
+    run(["mve-cuckoo", ALTERNATIVE], u8, runs,
+        options={"mve-cuckoo": opts, ALTERNATIVE: opts}, **common)
     run([], u0, runs, **common)
     df = load_results(runs)
     t4 = table4(n_samples=10 if fast else 100, cache=cache)
@@ -454,12 +572,17 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     figs = figures(df, out)
     for name in PROFILE_FIGURES:
         figs.append(profile_figure(profile_panels(runs, name, cache, opts), out / name))
-    lines = ["| combination | channels | roadbench RMSE (m) | roadbench E_r by eq. 35 (m) "
-             "| paper E_r | RMSE / paper |", "|---|---|---|---|---|---|"]
+    lines = ["| combination | channels | paper E_r (m) | roadbench RMSE (m) | ratio | "
+             "with the paper's P, Q, R (m) | roadbench E_r by eq. 35 (m) |",
+             "|---|---|---|---|---|---|---|"]
     for _, r in t4.iterrows():
-        lines.append(f"| {r['combination']} | {r['channels']} | {r['rmse_m']:.3g} ± "
-                     f"{r['rmse_std_m']:.2g} | {r['Er_eq35_m']:.3g} | {r['paper_Er_m']:.3g} | "
-                     f"{r['ratio']:.3g}{_flag(r['ratio'])} |")
+        printed = f"{r['paper_Er_m']:.3g}"
+        if r["paper_Er_read_m"] != r["paper_Er_m"]:
+            printed += f" (read {r['paper_Er_read_m']:.3g})"
+        lines.append(f"| {r['combination']} | {r['channels']} | {printed} | "
+                     f"{r['rmse_m']:.3g} ± {r['rmse_std_m']:.2g} | "
+                     f"{r['ratio']:.3g}{_flag(r['ratio'])} | {r['rmse_paper_cov_m']:.3g} | "
+                     f"{r['Er_eq35_m']:.3g} |")
     sections = [
         "# The paper, reproduced",
         f"Regenerated by `roadbench paper{' --fast' if fast else ''}` (roadbench "
@@ -473,6 +596,9 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         "## Figs. 6, 7 and 10–12",
         fig67_table(df),
         *speed_class_tables(df),
+        "## Diagnostics",
+        frequency_targets(cache, seeds),
+        class_scaling(df),
         "## Figures\n\n" + "\n".join(f"![{p.stem}]({p.name})" for p in figs),
         EXPLANATIONS,
     ]
