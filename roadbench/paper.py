@@ -137,6 +137,108 @@ PAPER_PARAMS: dict[str, dict[str, float]] = {
                                            "ks2": 2.81, "cs2": 4.53, "kt1": 0.01,
                                            "kt2": 2.75},
 }
+#: Table 5's five columns (J1, no noise): the unknown set and the printed |error| (%).
+#: The first is the scenario set u5; the other four are explicit ``Scenario.unknowns``.
+TABLE5_COLUMNS: list[dict[str, float]] = [
+    {"Mv": 0.32, "Iv": 0.10, "ks1": 0.13, "cs1": 0.19, "cs2": 0.25},
+    {"Mv": 0.20, "Iv": 0.03, "cs1": 0.06, "ks2": 0.11, "cs2": 0.13},
+    {"Mv": 0.11, "Iv": 0.15, "ks1": 0.10, "ks2": 0.17, "cs2": 0.07},
+    {"Mv": 0.10, "Iv": 0.12, "ks1": 0.10, "cs1": 0.12, "ks2": 0.22},
+    {"Mv": 0.16, "Iv": 0.05, "ks1": 0.03, "ks2": 0.15, "kt2": 6.94},
+]
+
+
+def _table5_case(unknowns: tuple[str, ...], seed: int, estimator: str, options: dict,
+                 cache_dir: str | None) -> dict:
+    """One Table 5 column on one seed: the estimator on ``A-v15-n0`` with ``unknowns``."""
+    from roadbench.estimator import validate_estimate
+    from roadbench.plugins import get_estimator
+    from roadbench.scoring import score
+
+    scenario = Scenario("A", 15.0, 0.0, len(unknowns), seed, unknowns=tuple(unknowns))
+    task, truth = make_task(scenario, DriveCache(cache_dir) if cache_dir else None)
+    est = validate_estimate(get_estimator(estimator).cls(**options).estimate(task), task)
+    row = score(task, truth, est)
+    keep = {k: row[k] for k in row if k.startswith("err_") or k in ("rmse_m", "nrmse")}
+    return {"unknowns": " ".join(unknowns), "seed": seed, **keep}
+
+
+def table5_columns(seeds: set[int], path: Path, jobs: int | None = None,
+                   cache: DriveCache | None = None, options: dict | None = None,
+                   progress: bool = True) -> pd.DataFrame:
+    """Table 5's columns 2–5 with ``mve-cuckoo-j1`` over ``seeds`` (column 1 is the run's
+    u5 rows): one row per (column, seed) with ``err_<p>_pct`` and ``rmse_m``. Kept in
+    ``path`` (CSV) and reused when it holds the same seeds."""
+    import concurrent.futures as cf
+    import os
+
+    if path.exists():
+        done = pd.read_csv(path)
+        if set(done["seed"]) == set(seeds):
+            return done
+    options = options or {}
+    cache_dir = str(cache.directory) if cache is not None and cache.enabled else None
+    jobs = jobs or os.cpu_count() or 1
+    cases = [(tuple(col), seed) for col in TABLE5_COLUMNS[1:] for seed in sorted(seeds)]
+    rows = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cases), desc="Table 5 columns 2-5", unit="task")
+    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_table5_case, u, sd, "mve-cuckoo-j1", options, cache_dir)
+                   for u, sd in cases]
+        for fut in cf.as_completed(futures):
+            rows.append(fut.result())
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    df = pd.DataFrame(rows).sort_values(["unknowns", "seed"]).reset_index(drop=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(path, index=False)
+    return df
+
+
+def table5_section(df: pd.DataFrame, columns: pd.DataFrame) -> str:
+    """Table 5 laid out as printed: one row per parameter, one column per unknown set;
+    each cell 'paper / roadbench median (range)'; the ratio of medians below."""
+    first = _case_rows(df, "A-v15-n0-u5", "mve-cuckoo-j1")
+    per_col = []
+    for k, printed in enumerate(TABLE5_COLUMNS):
+        rows = first if k == 0 else columns[columns["unknowns"] == " ".join(printed)]
+        per_col.append(rows)
+    params = [p for p in PARAMS8 if any(p in c for c in TABLE5_COLUMNS)]
+    head = ["parameter"] + [f"set {k + 1}" for k in range(len(TABLE5_COLUMNS))]
+    lines = ["### Table 5, all five unknown sets (J1, no noise, A-v15-n0)", "",
+             "Each cell: paper / `mve-cuckoo-j1` median (range) over seeds, |error| in %; "
+             "'known' where the parameter is not estimated. Set 1 is the scenario set u5 "
+             "(the table above); sets 2–5 are explicit unknown sets of the same drives.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    ratios = []
+    for p in params:
+        cells = [p]
+        for printed, rows in zip(TABLE5_COLUMNS, per_col, strict=True):
+            if p not in printed:
+                cells.append("known")
+                continue
+            ours = rows[f"err_{p}_pct"].abs() if len(rows) else pd.Series(dtype=float)
+            ratio = float(np.median(ours)) / printed[p] if len(ours) else np.nan
+            ratios.append(ratio)
+            cells.append(f"{printed[p]:g} / {_fmt_range(ours)}{_flag(ratio)}")
+        lines.append("| " + " | ".join(cells) + " |")
+    rmse = ["roughness RMSE (m)"] + [_fmt_range(r["rmse_m"]) if len(r) else "n/a"
+                                      for r in per_col]
+    lines.append("| " + " | ".join(rmse) + " |")
+    r = np.asarray(ratios, float)
+    r = r[np.isfinite(r)]
+    if r.size:
+        lines += ["", f"Ratio roadbench / paper over the {r.size} cells: median {np.median(r):.3g}"
+                  f", range {r.min():.3g}–{r.max():.3g}."]
+    return "\n".join(lines)
+
+
 #: The J1W objective (not in the paper), shown next to the paper's J2 on the u8 cases.
 ALTERNATIVE = "mve-cuckoo-w"
 #: Which scenarios (id without the seed) and estimator each case is.
@@ -535,8 +637,9 @@ EXPLANATIONS = """\
   same, and its RMSE doubles per class (table above). The paper's differences between
   classes come from different road realisations. Its 'order of 1e-4 m' is met by class A;
   B and C are 2 and 4 times that by construction.
-- **Table 5.** Only the first of its five unknown combinations is a scenario id (u5 =
-  {Mv, Iv, ks1, cs1, cs2}); the other four are not reproduced.
+- **Table 5, sets 2–5.** Only the first of its five unknown sets is a scenario id (u5 =
+  {Mv, Iv, ks1, cs1, cs2}); the other four are run on the same drives with an explicit
+  `Scenario.unknowns` (each parameter keeps its wear factor), outside the leaderboard.
 """
 
 
@@ -566,6 +669,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         options={"mve-cuckoo": opts, ALTERNATIVE: opts}, **common)
     run([], u0, runs, **common)
     df = load_results(runs)
+    t5 = table5_columns(seeds, runs / "table5_columns.csv", jobs=jobs, cache=cache,
+                        options=opts, progress=progress)
     t4 = table4(n_samples=10 if fast else 100, cache=cache)
     n = int(round((100.0 - 60.0) / (15.0 * 5e-4)))  # samples in the 40 m window
     t4["Er_eq35_m"] = t4["rmse_m"] / np.sqrt(n)
@@ -593,6 +698,7 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         f"{10 if fast else 100} noise samples)\n\n" + "\n".join(lines),
         "## Tables 5–8: parameter errors",
         *parameter_tables(df),
+        table5_section(df, t5),
         "## Figs. 6, 7 and 10–12",
         fig67_table(df),
         *speed_class_tables(df),

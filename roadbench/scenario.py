@@ -75,8 +75,11 @@ class Scenario:
     each channel's RMS), ``n_unknowns`` (see :func:`unknown_set`), ``seed``. The rest are
     configuration with the paper's values as defaults (not part of the id): ``vehicle``
     (``"nominal"`` or a TOML path), ``length`` (m), the identification ``window`` of the
-    front wheel (m), ``dt`` (s), the measured ``channels``, and the simulator's
-    ``n_modes`` (None: converged default) and coupling ``tol``.
+    front wheel (m), ``dt`` (s), the measured ``channels``, the simulator's ``n_modes``
+    (None: converged default) and coupling ``tol``, and ``unknowns``: by default the
+    first ``n_unknowns`` of ``UNKNOWN_ORDER``; an explicit set of that size (e.g. the
+    other columns of the paper's Table 5) is configuration, not part of the id, so keep
+    such scenarios out of a run directory shared with the default ones.
     """
 
     road_class: str
@@ -91,7 +94,7 @@ class Scenario:
     channels: tuple[str, ...] = DEFAULT_CHANNELS
     n_modes: int | None = None
     tol: float = 0.01
-    unknowns: tuple[str, ...] = field(default=(), compare=False, repr=False)
+    unknowns: tuple[str, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
         cls = str(self.road_class).upper()
@@ -111,7 +114,17 @@ class Scenario:
             raise ValueError(f"seed must be a whole number >= 0, got {self.seed}")
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "n_unknowns", int(self.n_unknowns))
-        object.__setattr__(self, "unknowns", unknown_set(self.n_unknowns))
+        if self.unknowns:  # an explicit set (configuration, not part of the id)
+            chosen = tuple(self.unknowns)
+            bad = [u for u in chosen if u not in UNKNOWN_ORDER]
+            if bad or len(set(chosen)) != len(chosen) or len(chosen) != self.n_unknowns:
+                raise ValueError(
+                    f"unknowns must be {self.n_unknowns} distinct names of "
+                    f"{', '.join(UNKNOWN_ORDER)}; got {', '.join(map(str, chosen))}"
+                )
+            object.__setattr__(self, "unknowns", chosen)
+        else:
+            object.__setattr__(self, "unknowns", unknown_set(self.n_unknowns))
         w0, w1 = (float(w) for w in self.window)
         if not 0 <= w0 < w1 <= self.length:
             raise ValueError(f"window must satisfy 0 <= start < stop <= length, got {self.window}")

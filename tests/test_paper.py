@@ -25,8 +25,9 @@ def test_fast_reproduction_writes_every_section(tmp_path, monkeypatch):
     monkeypatch.setenv("ROADBENCH_CACHE", str(tmp_path / "cache"))
     page = reproduce(tmp_path / "paper", jobs=2, fast=True, budget=300, progress=False)
     text = page.read_text()
-    for heading in ("Table 4", "Table 5", "Table 6", "Table 7", "Table 8", "Figs. 6 and 7",
-                    "Fig. 10", "Fig. 11", "Fig. 12", "Why roadbench and the paper differ"):
+    for heading in ("Table 4", "Table 5", "Table 5, all five unknown sets", "Table 6",
+                    "Table 7", "Table 8", "Figs. 6 and 7", "Fig. 10", "Fig. 11", "Fig. 12",
+                    "Why roadbench and the paper differ"):
         assert heading in text, heading
     for png in ("fig10_nrmse_by_class.png", "fig11_nrmse_by_speed.png",
                 "fig12_param_errors_by_speed.png", "fig6_7_profiles.png",
@@ -35,6 +36,10 @@ def test_fast_reproduction_writes_every_section(tmp_path, monkeypatch):
     # the profile figures come from the run's saved estimates, not from a second estimate
     for _title, sid, est in PROFILE_FIGURES["fig11_profiles.png"]:
         assert estimate_path(page.parent / "runs-fast", est, sid).exists()
+    # Table 5 as printed: 25 estimated cells over the five unknown sets, each with a value
+    t5 = text.split("### Table 5, all five unknown sets")[1].split("###")[0]
+    cells = re.findall(r"\| ([\d.]+) / ([\d.e+-]+)", t5)
+    assert len(cells) == 25 and t5.count("known") >= 10
     # Figs. 6/7: each ratio is roadbench's median RMSE over the printed one
     fig67 = re.findall(r"^\| (Fig\. [67]\([ab]\)) \| [^|]+ \| ([\d.e+-]+) \| ([\d.e+-]+)"
                        r"[^|]*\| ([\d.e+-]+)", text, flags=re.M)

@@ -170,3 +170,19 @@ def _hammer(directory, description, drive):
     cache = DriveCache(directory)
     for _ in range(15):
         cache.put(description, drive)
+
+
+def test_explicit_unknown_set_wears_only_those_and_keeps_each_factor():
+    """A chosen set (Table 5's second column) wears exactly those parameters, each by the
+    same factor as in the default sets (one draw per parameter in a fixed order)."""
+    chosen = ("Mv", "Iv", "cs1", "ks2", "cs2")
+    s = Scenario("A", 15.0, 0.0, 5, 3, unknowns=chosen)
+    full = Scenario.parse("A-v15-n0-u12-s3").wear_factors()
+    f = s.wear_factors()
+    assert s.unknowns == chosen and s.id == "A-v15-n0-u5-s3"
+    assert s != Scenario.parse("A-v15-n0-u5-s3")  # different problem, same id
+    for p, v in f.items():
+        assert v == (full[p] if p in chosen else 1.0)
+    for bad in (("Mv", "Iv"), ("Mv", "Mv", "Iv", "ks1", "cs1"), ("Mv", "Iv", "m1", "ks1", "x")):
+        with pytest.raises(ValueError, match="unknowns must be 5 distinct names"):
+            Scenario("A", 15.0, 0.0, 5, 3, unknowns=bad)
