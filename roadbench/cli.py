@@ -364,13 +364,16 @@ def build_parser() -> argparse.ArgumentParser:
     ass.set_defaults(func=_cmd_assess)
 
     pap = sub.add_parser("paper", help="reproduce the paper's tables and figures, side by side")
-    pap.add_argument("--out", metavar="DIR", default="leaderboard/paper")
-    pap.add_argument("--jobs", type=_positive(int), default=None)
+    pap.add_argument("--out", metavar="DIR", default="leaderboard/paper",
+                     help="where README.md, the PNGs and the runs go (default "
+                     "leaderboard/paper; resumable)")
+    pap.add_argument("--jobs", type=_positive(int), default=None,
+                     help="worker processes (default: one per core)")
     pap.add_argument("--fast", action="store_true",
                      help="seed 0 only and 10 noise samples for Table 4 (minutes)")
     pap.add_argument("--budget", type=_positive(int), default=None,
                      help="override the estimators' evaluation budget (quick checks)")
-    pap.add_argument("--quiet", action="store_true")
+    pap.add_argument("--quiet", action="store_true", help="no progress bars")
     pap.set_defaults(func=_cmd_paper)
 
     chk = sub.add_parser("check", help="benchmark CI: exit 1 on an accuracy regression")
