@@ -21,7 +21,7 @@ from roadbench.reconstruction import Q_DEFAULT, noise_std
 from roadbench.scenario import Scenario
 from roadbench.sensors import add_noise, clean_channels
 from roadbench.task import make_task
-from roadbench.vehicle import discretize
+from roadbench.vehicle import HalfCar, discretize
 
 __all__ = ["MVE_COMBINATIONS", "PAPER_TABLE4", "table4", "batched_mve"]
 
@@ -149,16 +149,21 @@ TABLE5_COLUMNS: list[dict[str, float]] = [
 
 
 def _table5_case(unknowns: tuple[str, ...], seed: int, estimator: str, options: dict,
-                 cache_dir: str | None) -> dict:
-    """One Table 5 column on one seed: the estimator on ``A-v15-n0`` with ``unknowns``."""
+                 cache: DriveCache | None) -> dict:
+    """One Table 5 column on one seed: the estimator on ``A-v15-n0`` with ``unknowns``,
+    run in an isolated worker (:func:`roadbench.worker.run_isolated`, one BLAS thread)
+    and scored here."""
     from roadbench.estimator import validate_estimate
-    from roadbench.plugins import get_estimator
     from roadbench.scoring import score
+    from roadbench.worker import run_isolated
 
     scenario = Scenario("A", 15.0, 0.0, len(unknowns), seed, unknowns=tuple(unknowns))
-    task, truth = make_task(scenario, DriveCache(cache_dir) if cache_dir else None)
-    est = validate_estimate(get_estimator(estimator).cls(**options).estimate(task), task)
-    row = score(task, truth, est)
+    task, truth = make_task(scenario, cache)
+    res = run_isolated(task, estimator, options)
+    if res.status != "ok":
+        raise RuntimeError(f"{estimator} failed on Table 5 set {unknowns}, seed {seed}: "
+                           f"{res.error}")
+    row = score(task, truth, validate_estimate(res.estimate, task))
     keep = {k: row[k] for k in row if k.startswith("err_") or k in ("rmse_m", "nrmse")}
     return {"unknowns": " ".join(unknowns), "seed": seed, **keep}
 
@@ -177,7 +182,6 @@ def table5_columns(seeds: set[int], path: Path, jobs: int | None = None,
         if set(done["seed"]) == set(seeds):
             return done
     options = options or {}
-    cache_dir = str(cache.directory) if cache is not None and cache.enabled else None
     jobs = jobs or os.cpu_count() or 1
     cases = [(tuple(col), seed) for col in TABLE5_COLUMNS[1:] for seed in sorted(seeds)]
     rows = []
@@ -185,9 +189,9 @@ def table5_columns(seeds: set[int], path: Path, jobs: int | None = None,
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(cases), desc="Table 5 columns 2-5", unit="task")
-    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_table5_case, u, sd, "mve-cuckoo-j1", options, cache_dir)
+        bar = tqdm(total=len(cases), desc="Table 5 sets 2-5", unit="task")
+    with cf.ThreadPoolExecutor(max_workers=jobs) as pool:  # each drives one worker process
+        futures = [pool.submit(_table5_case, u, sd, "mve-cuckoo-j1", options, cache)
                    for u, sd in cases]
         for fut in cf.as_completed(futures):
             rows.append(fut.result())
@@ -387,7 +391,8 @@ def speed_class_tables(df: pd.DataFrame) -> list[str]:
              *_rmse_table(df, FIG11_POINTS, "speed (m/s)", _fig11_ratio)]
     fig12 = ["### Fig. 12: parameter errors by speed (class A, 10 % noise, u8)", "",
              f"Paper: all 'well within ... {PAPER_FIG12_BOUND_PCT:g} %'. Median |error| (%) "
-             "over seeds; the ratio is the largest of them to 10 %.", "",
+             "over seeds; the ratio is the largest of them to 10 % (a bound: below 1 agrees)."
+             , "",
              "| objective | speed (m/s) | " + " | ".join(PARAMS8) + " | largest / 10 % |",
              "|---|---|" + "---|" * (len(PARAMS8) + 1)]
     for est, label in (("mve-cuckoo", "J2"), (ALTERNATIVE, "J1W")):
@@ -398,8 +403,9 @@ def speed_class_tables(df: pd.DataFrame) -> list[str]:
             ratio = max(meds) / PAPER_FIG12_BOUND_PCT if len(rows) else np.nan
             if not len(rows):
                 continue
+            mark = _flag(ratio) if ratio > 2 else (" (over 10 %)" if ratio > 1 else "")
             fig12.append(f"| {label} | {v} | " + " | ".join(f"{m:.2g}" for m in meds)
-                         + f" | {ratio:.3g}{_flag(ratio)} |")
+                         + f" | {ratio:.3g}{mark} |")
     return ["\n".join(fig10), "\n".join(fig11), "\n".join(fig12)]
 
 
@@ -548,27 +554,44 @@ def profile_panels(df_dir: Path, figure: str, cache: DriveCache | None,
     return panels
 
 
+#: The paper's FFT read-out (section 5.2, nominal vehicle, 160 m, 5 % noise), Hz.
+PAPER_FFT_HZ = (1.163, 2.28, 10.21, 14.8)
+
+
 def frequency_targets(cache: DriveCache | None, seeds: set[int]) -> str:
     """J2's frequency term, checked: the natural frequencies read from the record's FFT
-    peaks (what J2 fits) against the worn vehicle's true damped frequencies (Hz)."""
+    peaks (what J2 fits) against the true damped frequencies (Hz), on the worn vehicles
+    of Table 7 and on the nominal vehicle of Table 4's drives (the paper's own read-out
+    was of the nominal vehicle)."""
     from roadbench.objectives import fft_natural_frequencies
 
+    nominal = np.asarray(HalfCar.nominal().natural_frequencies(damped=True))
+    paper_err = 100.0 * (np.asarray(PAPER_FFT_HZ) - nominal) / nominal
     lines = ["### J2's frequency targets against the truth", "",
              "What J2 fits (FFT peaks of the accelerations over the whole record, "
              "`roadbench.objectives.fft_natural_frequencies`) against the true damped "
-             "natural frequencies of the worn vehicle, on the Table 7 scenarios. An error of "
-             "a few percent in a target is an error of twice as much in a stiffness.", "",
+             "natural frequencies, on the worn vehicles of Table 7 (10 % noise) and on the "
+             "nominal vehicle of Table 4's drives. An error of a few percent in a frequency is "
+             "an error of twice as much in a stiffness. The paper's read-out of the nominal "
+             f"vehicle, {', '.join(f'{f:g}' for f in PAPER_FFT_HZ)} Hz, is off by "
+             f"{', '.join(f'{e:+.1f}' for e in paper_err)} %.", "",
              "| scenario | FFT peaks (Hz) | true (Hz) | error (%) |", "|---|---|---|---|"]
-    for noise in (0, 10):
+    worst = {}
+    for stem, label in (("A-v15-n10-u8", "worn"), ("A-v15-n10-u0", "nominal")):
+        errs = []
         for seed in sorted(seeds):
-            sid = f"A-v15-n{noise}-u8-s{seed}"
+            sid = f"{stem}-s{seed}"
             task, truth = make_task(sid, cache)
             fft = fft_natural_frequencies(task.record, task.dt, task.nominal)
             true = truth.vehicle.natural_frequencies(damped=True)
             err = 100.0 * (fft - true) / true
+            errs.append(np.abs(err))
             lines.append(f"| {sid} | {', '.join(f'{f:.3f}' for f in fft)} | "
                          f"{', '.join(f'{f:.3f}' for f in true)} | "
                          f"{', '.join(f'{e:+.1f}' for e in err)} |")
+        worst[label] = (float(np.median(errs)), float(np.max(errs)))
+    lines += ["", "Median and largest |error|: " + "; ".join(
+        f"{k} vehicle {m:.1f} % and {w:.1f} %" for k, (m, w) in worst.items()) + "."]
     return "\n".join(lines)
 
 
@@ -599,44 +622,64 @@ EXPLANATIONS = """\
   the estimator must find in 0.6–1.4 × nominal, and report the median and range over
   seeds. A single printed value of a few tenths of a percent is one draw from such a
   spread: the column "paper in range" says whether it falls inside roadbench's range over
-  the seeds, which is the fair test for Tables 5 and 6 (J1, u5), where roadbench's errors
-  are of the paper's size (below 1 % without noise, a few % with 10 % noise).
+  the seeds, the fair test for Tables 5 and 6 (J1), where roadbench's errors are of the
+  paper's size: below 1 % without noise in all five unknown sets, a few % with 10 % noise.
+  The ×2+ marks there are ratios of sub-percent numbers.
+- **Table 5, set 5 (kt2 unknown).** J1 is nearly flat in the tyre stiffnesses (NOTES.md):
+  kt2 is 26–44 % off here against the paper's 6.94 %, and the roughness RMSE is ten
+  times that of sets 1–4. The paper saw the same tendency ("combinations involving tire
+  stiffnesses are prone to higher errors").
 - **Tables 7, 8 and Fig. 12 (the paper's J2 on eight unknowns): not reproduced.** J1 is
   exactly blind to a common scale of the body and suspension parameters and nearly blind
-  to the tyre stiffnesses (NOTES.md); only J2's frequency term fixes those directions, and
-  its targets, FFT peaks of a record of about 9 s (140 m at 15 m/s), are a few percent off
-  at the wheel-hop modes (table above). The optimiser then lands 5–50 % off. The
-  paper's sub-percent errors for eight parameters are not reachable with J2 as specified
-  on a record this short; roadbench's J1W objective (`mve-cuckoo-w`, not in the paper:
-  the rear wheel must see the front wheel's road one wheelbase later) depends on exactly
-  the directions J1 cannot see and is shown next to J2: its errors are mostly of the order
-  the paper prints. The kt2 error left is physical: from vehicle data alone the tyre and
-  the pavement compliance in series are what is identifiable.
+  to the tyre stiffnesses; only J2's frequency term fixes those directions, and its
+  targets, FFT peaks of a record of 9.3 s (140 m at 15 m/s), wander with the road
+  realisation: they are off by several percent, up to about 14 %, on the worn *and* on the
+  nominal vehicle (the diagnostics above), and at the same seed the peaks of the two
+  vehicles nearly coincide (s0: 9.757 and 9.755 Hz for true wheel-hop frequencies of
+  10.35 and 10.17 Hz): on a 9 s record the peaks are the road's, not the vehicle's.
+  The optimiser then lands 5–50 % off. The
+  paper's read-out of the nominal vehicle is within 1 % of the true frequencies, which
+  this record length does not give in general; its sub-percent errors for eight
+  parameters are not reachable with J2 as specified. roadbench's J1W objective
+  (`mve-cuckoo-w`, not in the paper: the rear wheel must see the front wheel's road one
+  wheelbase later) depends on exactly the directions J1 cannot see; next to J2 in the
+  same tables, its median errors are at most 3.9 % on every parameter of Tables 7 and 8
+  (the paper prints up to 8.6 %) and its roughness RMSE is at or below the reference's
+  (1.2e-4 m at 10 % noise against the printed 1.6e-4 m). The tyre
+  stiffness error left (1–3 %) is physical: from vehicle data alone the tyre and the
+  pavement compliance in series are what is identifiable, which is also why J1W can
+  beat the reference (the true vehicle) on the noise-free cases.
 - **Roughness RMSE.** roadbench scores the profile under each wheel against the true
   roughness after removing the mean difference; the estimate is the road input, which
   includes the pavement's dynamic deflection (the paper's eq. 3 unknown input), so part
   of the error is the interaction the paper neglects (its section 5.1). The reference
-  row (MVE with the true vehicle) shows the floor of this definition. Where roadbench's
-  J1 RMSE is *lower* than the paper's (Tables 5 and 6), the covariances below explain it.
-- **Covariances.** The paper's P = 10 I, Q = 0.1 I, R = 0.1 I mix units; roadbench uses
-  R from the stated noise level and a tiny Q. Table 4's column "with the paper's P, Q, R"
-  shows the effect with the true vehicle (MVE VI: about 4× the RMSE).
+  row (MVE with the true vehicle) shows this definition's level with the vehicle known.
+- **Covariances; Tables 5 and 6 RMSE lower than printed.** The paper's P = 10 I,
+  Q = 0.1 I, R = 0.1 I mix units; roadbench uses R from the stated noise level and a tiny
+  Q. With the true vehicle, the paper's covariances give about 4 times the RMSE (Table 4,
+  MVE VI: 4.8e-4 against 1.2e-4 m, the NOTES.md check), which accounts for most of the
+  factor 3–6 by which roadbench's J1 RMSE is below the printed 1.3e-4 and 8.3e-4 m.
 - **Table 4.** The printed MVE VI entry 1.17e-5 is very likely 1.17e-4 (NOTES.md); read
-  so, roadbench matches it. Eq. (35) divides a root-sum-square by the number of samples m,
-  which makes E_r scale like RMSE/√m; computed literally (last column) it matches no
-  printed entry either, so E_r is read as the RMSE. The combinations without both axle
-  displacements (I–V) leave the low-frequency road of at least one wheel to double
-  integration of accelerations, which drifts: their mean-removed RMSE is millimetres with
-  either covariance choice, where the paper prints 1.2–2.7e-4 m. The paper's ranking
-  (VI best by far) is reproduced; its values for I–V are not, and we could not find a
-  reading of eq. (35) or of the covariances that gives them.
+  so, roadbench matches it (ratio 1.05). Eq. (35) divides a root-sum-square by the number
+  of samples m, which makes E_r scale like RMSE/√m; computed literally (last column) it
+  matches no printed entry either, so E_r is read as the RMSE. The combinations without
+  both axle displacements (I–V) leave the low-frequency road of at least one wheel to
+  double integration of accelerations, which drifts: their mean-removed RMSE is
+  millimetres with either covariance choice, where the paper prints 1.2–2.7e-4 m. The
+  paper's ranking (VI best by far) is reproduced; its values for I–V are not, and no
+  reading of eq. (35) or of the covariances that we tried gives them.
 - **Fig. 10 and Table 8 (classes).** The vehicle is linear and the noise is a percentage
   of each channel's RMS, so with the same seed (the same road shape and the same worn
   vehicle) class B is class A scaled by 2 and class C by 4, up to the small nonlinearity
   of the foundation: the estimator faces the same problem, its parameter errors are the
-  same, and its RMSE doubles per class (table above). The paper's differences between
-  classes come from different road realisations. Its 'order of 1e-4 m' is met by class A;
-  B and C are 2 and 4 times that by construction.
+  same for B and C, and its RMSE doubles per class (the diagnostics above). The paper's
+  differences between classes come from different road realisations. Its 'order of
+  1e-4 m' is met by class A; B and C are 2 and 4 times that by construction.
+- **Fig. 11 at 25 m/s.** The paper's largest error, 1.1e-3 m at 25 m/s, is about 2.5
+  times roadbench's J2 and 7 times J1W's, while roadbench's reference (vehicle known)
+  grows only from 0.9e-4 to 1.5e-4 m between 5 and 25 m/s. The paper's covariances (4×
+  the RMSE with the vehicle known, Table 4) together with its J2 parameter errors are a
+  plausible cause; we have not checked that reading at 25 m/s.
 - **Table 5, sets 2–5.** Only the first of its five unknown sets is a scenario id (u5 =
   {Mv, Iv, ks1, cs1, cs2}); the other four are run on the same drives with an explicit
   `Scenario.unknowns` (each parameter keeps its wear factor), outside the leaderboard.
