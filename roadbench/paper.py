@@ -23,7 +23,8 @@ from roadbench.sensors import add_noise, clean_channels
 from roadbench.task import make_task
 from roadbench.vehicle import HalfCar, discretize
 
-__all__ = ["MVE_COMBINATIONS", "PAPER_TABLE4", "table4", "batched_mve"]
+__all__ = ["MVE_COMBINATIONS", "PAPER_TABLE4", "table4", "table4_over_seeds", "batched_mve",
+           "reproduce"]
 
 #: Table 4's measurement combinations (set I candidates), MVE I to VI.
 MVE_COMBINATIONS: dict[str, tuple[str, ...]] = {
@@ -102,6 +103,29 @@ def table4(scenario: str = "A-v15-n10-u0-s0", n_samples: int = 100,
     df = pd.DataFrame(rows)
     df["ratio"] = df["rmse_m"] / df["paper_Er_read_m"]
     return df
+
+
+def table4_over_seeds(seeds: set[int], n_samples: int = 100,
+                      cache: DriveCache | None = None) -> pd.DataFrame:
+    """:func:`table4` on the drive of each seed (``A-v15-n10-u0-s<seed>``), summarised per
+    combination: ``rmse_m`` the median over seeds of the mean over noise draws, with
+    ``rmse_min_m`` / ``rmse_max_m`` over seeds, ``rmse_paper_cov_m`` likewise the median,
+    ``Er_eq35_m`` eq. (35) taken literally (RMSE / √m), and ``ratio`` to E_r as read."""
+    per_seed = pd.concat([
+        table4(f"A-v15-n10-u0-s{seed}", n_samples=n_samples, cache=cache).assign(seed=seed)
+        for seed in sorted(seeds)
+    ])
+    g = per_seed.groupby("combination", sort=False)
+    out = g.agg(channels=("channels", "first"), rmse_m=("rmse_m", "median"),
+                rmse_min_m=("rmse_m", "min"), rmse_max_m=("rmse_m", "max"),
+                rmse_paper_cov_m=("rmse_paper_cov_m", "median"),
+                paper_Er_m=("paper_Er_m", "first"),
+                paper_Er_read_m=("paper_Er_read_m", "first")).reset_index()
+    m = int(round((100.0 - 60.0) / (15.0 * 5e-4)))  # samples in the 40 m window
+    out["Er_eq35_m"] = out["rmse_m"] / np.sqrt(m)
+    out["ratio"] = out["rmse_m"] / out["paper_Er_read_m"]
+    out["n_seeds"] = len(seeds)
+    return out
 
 
 def _draw_rmse(d: np.ndarray, profile: np.ndarray) -> np.ndarray:
@@ -660,9 +684,10 @@ EXPLANATIONS = """\
   MVE VI: 4.8e-4 against 1.2e-4 m, the NOTES.md check), which accounts for most of the
   factor 3–6 by which roadbench's J1 RMSE is below the printed 1.3e-4 and 8.3e-4 m.
 - **Table 4.** The printed MVE VI entry 1.17e-5 is very likely 1.17e-4 (NOTES.md); read
-  so, roadbench matches it (ratio 1.05). Eq. (35) divides a root-sum-square by the number
-  of samples m, which makes E_r scale like RMSE/√m; computed literally (last column) it
-  matches no printed entry either, so E_r is read as the RMSE. The combinations without
+  so, roadbench matches it (ratio 1.06, median over 5 seeds). Eq. (35) divides a
+  root-sum-square by the number of samples m, which makes E_r scale like RMSE/√m;
+  computed literally (last column) it matches no printed entry either, so E_r is read as
+  the RMSE. The combinations without
   both axle displacements (I–V) leave the low-frequency road of at least one wheel to
   double integration of accelerations, which drifts: their mean-removed RMSE is
   millimetres with either covariance choice, where the paper prints 1.2–2.7e-4 m. The
@@ -714,9 +739,7 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     df = load_results(runs)
     t5 = table5_columns(seeds, runs / "table5_columns.csv", jobs=jobs, cache=cache,
                         options=opts, progress=progress)
-    t4 = table4(n_samples=10 if fast else 100, cache=cache)
-    n = int(round((100.0 - 60.0) / (15.0 * 5e-4)))  # samples in the 40 m window
-    t4["Er_eq35_m"] = t4["rmse_m"] / np.sqrt(n)
+    t4 = table4_over_seeds(seeds, n_samples=10 if fast else 100, cache=cache)
     figs = figures(df, out)
     for name in PROFILE_FIGURES:
         figs.append(profile_figure(profile_panels(runs, name, cache, opts), out / name))
@@ -728,7 +751,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         if r["paper_Er_read_m"] != r["paper_Er_m"]:
             printed += f" (read {r['paper_Er_read_m']:.3g})"
         lines.append(f"| {r['combination']} | {r['channels']} | {printed} | "
-                     f"{r['rmse_m']:.3g} ± {r['rmse_std_m']:.2g} | "
+                     f"{_fmt_range(pd.Series([r['rmse_min_m'], r['rmse_m'], r['rmse_max_m']]))}"
+                     " | "
                      f"{r['ratio']:.3g}{_flag(r['ratio'])} | {r['rmse_paper_cov_m']:.3g} | "
                      f"{r['Er_eq35_m']:.3g} |")
     sections = [
@@ -738,7 +762,9 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
         f"seeds {sorted(seeds)}; medians and ranges over seeds. **×2+** marks a ratio "
         "outside [0.5, 2]; the reasons are at the end.",
         "## Table 4: measurement combinations (known vehicle, A-v15-n10, "
-        f"{10 if fast else 100} noise samples)\n\n" + "\n".join(lines),
+        f"{10 if fast else 100} noise samples per drive)\n\n"
+        f"roadbench: the RMSE averaged over the noise samples of each seed's drive; median "
+        f"(range) over the {len(seeds)} seed(s).\n\n" + "\n".join(lines),
         "## Tables 5–8: parameter errors",
         *parameter_tables(df),
         table5_section(df, t5),

@@ -114,8 +114,10 @@ class Scenario:
             raise ValueError(f"seed must be a whole number >= 0, got {self.seed}")
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "n_unknowns", int(self.n_unknowns))
-        if self.unknowns:  # an explicit set (configuration, not part of the id)
-            chosen = tuple(self.unknowns)
+        chosen = tuple(self.unknowns)
+        # an explicit set (configuration, not part of the id); a default set carried over
+        # by dataclasses.replace(..., n_unknowns=k) is derived again from the count
+        if chosen and chosen != UNKNOWN_ORDER[:len(chosen)]:
             bad = [u for u in chosen if u not in UNKNOWN_ORDER]
             if bad or len(set(chosen)) != len(chosen) or len(chosen) != self.n_unknowns:
                 raise ValueError(

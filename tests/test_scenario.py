@@ -1,5 +1,6 @@
 """Scenario ids, hidden truth, suites and the drive cache."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -183,6 +184,9 @@ def test_explicit_unknown_set_wears_only_those_and_keeps_each_factor():
     assert s != Scenario.parse("A-v15-n0-u5-s3")  # different problem, same id
     for p, v in f.items():
         assert v == (full[p] if p in chosen else 1.0)
-    for bad in (("Mv", "Iv"), ("Mv", "Mv", "Iv", "ks1", "cs1"), ("Mv", "Iv", "m1", "ks1", "x")):
+    # a default set carried over by dataclasses.replace follows the new count
+    assert dataclasses.replace(Scenario.parse("A-v15-n0-u5-s3"), n_unknowns=2).unknowns == (
+        "Mv", "Iv")
+    for bad in (("Iv", "Mv"), ("Mv", "Mv", "Iv", "ks1", "cs1"), ("Mv", "Iv", "m1", "ks1", "x")):
         with pytest.raises(ValueError, match="unknowns must be 5 distinct names"):
             Scenario("A", 15.0, 0.0, 5, 3, unknowns=bad)
