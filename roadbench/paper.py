@@ -661,7 +661,10 @@ EXPLANATIONS = """\
   nominal vehicle (the diagnostics above), and at the same seed the peaks of the two
   vehicles nearly coincide (s0: 9.757 and 9.755 Hz for true wheel-hop frequencies of
   10.35 and 10.17 Hz): on a 9 s record the peaks are the road's, not the vehicle's.
-  The optimiser then lands 5–50 % off. The
+  The optimiser then lands 5–50 % off, and it is the objective, not the optimiser: on
+  the standard suite (`leaderboard/`) cuckoo search and particle swarm land on the same
+  J2 minimum (parameter errors within 0.006 points of each other at the median, RMSE
+  within 0.1 % in 87 % of the 108 scenarios). The
   paper's read-out of the nominal vehicle is within 1 % of the true frequencies, which
   this record length does not give in general; its sub-percent errors for eight
   parameters are not reachable with J2 as specified. roadbench's J1W objective
