@@ -122,6 +122,29 @@ def _initial(
     return u
 
 
+def _keep_better(pop: np.ndarray, fit: np.ndarray, new: np.ndarray, fnew: np.ndarray) -> None:
+    """Greedy selection in place: rows of ``new`` that improve on ``fit`` replace ``pop``."""
+    better = fnew < fit
+    pop[better], fit[better] = new[better], fnew[better]
+
+
+def _best(pop: np.ndarray, fit: np.ndarray, best: np.ndarray | None,
+          fbest: float) -> tuple[np.ndarray, float]:
+    """The best of ``pop`` if it beats ``fbest`` (a copy), else ``(best, fbest)``."""
+    ib = int(np.argmin(fit))
+    if best is None or fit[ib] < fbest:
+        return pop[ib].copy(), float(fit[ib])
+    return best, fbest
+
+
+def _result(lower: np.ndarray, upper: np.ndarray, best: np.ndarray, fbest: float,
+            evaluate: _Counter, history: list, gen: int) -> OptimizeResult:
+    return OptimizeResult(
+        x=lower + best * (upper - lower), f=fbest, n_evaluations=evaluate.n,
+        history=np.array(history, dtype=float), n_generations=gen,
+    )
+
+
 def cuckoo_search(
     fun: BatchObjective,
     lower: np.ndarray,
@@ -148,8 +171,7 @@ def cuckoo_search(
     evaluate = _Counter(fun, lower, upper)
     nest = _initial(rng, n_nests, lower, upper, x0)
     fit = evaluate(nest)
-    ib = int(np.argmin(fit))
-    best, fbest = nest[ib].copy(), float(fit[ib])
+    best, fbest = _best(nest, fit, None, math.inf)
     history = [(evaluate.n, fbest)]
     gen = 0
     while evaluate.n + 2 * n_nests <= budget:
@@ -157,24 +179,15 @@ def cuckoo_search(
         # Lévy flights around each nest, scaled by its distance to the best.
         step = alpha * mantegna_levy(rng, nest.shape, beta) * (nest - best)
         new = np.clip(nest + step * rng.standard_normal(nest.shape), 0.0, 1.0)
-        fnew = evaluate(new)
-        better = fnew < fit
-        nest[better], fit[better] = new[better], fnew[better]
+        _keep_better(nest, fit, new, evaluate(new))
         # Discovery: each coordinate rebuilt with probability pa by a biased random walk.
         mask = rng.random(nest.shape) < pa
         walk = rng.random() * (nest[rng.permutation(n_nests)] - nest[rng.permutation(n_nests)])
         new = np.clip(nest + walk * mask, 0.0, 1.0)
-        fnew = evaluate(new)
-        better = fnew < fit
-        nest[better], fit[better] = new[better], fnew[better]
-        ib = int(np.argmin(fit))
-        if fit[ib] < fbest:
-            best, fbest = nest[ib].copy(), float(fit[ib])
+        _keep_better(nest, fit, new, evaluate(new))
+        best, fbest = _best(nest, fit, best, fbest)
         history.append((evaluate.n, fbest))
-    return OptimizeResult(
-        x=lower + best * (upper - lower), f=fbest, n_evaluations=evaluate.n,
-        history=np.array(history, dtype=float), n_generations=gen,
-    )
+    return _result(lower, upper, best, fbest, evaluate, history, gen)
 
 
 def particle_swarm(
@@ -206,8 +219,7 @@ def particle_swarm(
     v = rng.uniform(-vmax, vmax, x.shape)
     fx = evaluate(x)
     pbest, fp = x.copy(), fx.copy()
-    ib = int(np.argmin(fp))
-    gbest, fg = pbest[ib].copy(), float(fp[ib])
+    gbest, fg = _best(pbest, fp, None, math.inf)
     history = [(evaluate.n, fg)]
     gen = 0
     while evaluate.n + n_particles <= budget:
@@ -219,17 +231,10 @@ def particle_swarm(
         out = (x < 0.0) | (x > 1.0)
         v[out] = 0.0
         np.clip(x, 0.0, 1.0, out=x)
-        fx = evaluate(x)
-        better = fx < fp
-        pbest[better], fp[better] = x[better], fx[better]
-        ib = int(np.argmin(fp))
-        if fp[ib] < fg:
-            gbest, fg = pbest[ib].copy(), float(fp[ib])
+        _keep_better(pbest, fp, x, evaluate(x))
+        gbest, fg = _best(pbest, fp, gbest, fg)
         history.append((evaluate.n, fg))
-    return OptimizeResult(
-        x=lower + gbest * (upper - lower), f=fg, n_evaluations=evaluate.n,
-        history=np.array(history, dtype=float), n_generations=gen,
-    )
+    return _result(lower, upper, gbest, fg, evaluate, history, gen)
 
 
 def polish(

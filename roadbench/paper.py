@@ -729,7 +729,10 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     cache = cache if cache is not None else DriveCache()
     seeds = {0} if fast else set(range(5))
     ids = [i for i in suite_ids("paper") if int(i.rsplit("-s", 1)[1]) in seeds]
-    runs = out / ("runs-fast" if fast or budget else "runs")
+    # the results store keys rows by estimator version, not options: one directory per
+    # (fast, budget) so that a quick check never stands in for the real run
+    runs = out / ("runs" + ("-fast" if fast else "") + (f"-budget{int(budget)}" if budget
+                                                       else ""))
     opts = {"budget": int(budget)} if budget else {}
     u5 = [i for i in ids if "-u5-" in i]
     u8 = [i for i in ids if "-u8-" in i]

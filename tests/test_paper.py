@@ -35,7 +35,7 @@ def test_fast_reproduction_writes_every_section(tmp_path, monkeypatch):
         assert (page.parent / png).stat().st_size > 10_000
     # the profile figures come from the run's saved estimates, not from a second estimate
     for _title, sid, est in PROFILE_FIGURES["fig11_profiles.png"]:
-        assert estimate_path(page.parent / "runs-fast", est, sid).exists()
+        assert estimate_path(page.parent / "runs-fast-budget300", est, sid).exists()
     # Table 5 as printed: 25 estimated cells over the five unknown sets, each with a value
     t5 = text.split("### Table 5, all five unknown sets")[1].split("###")[0]
     cells = re.findall(r"\| ([\d.]+) / ([\d.e+-]+)", t5)

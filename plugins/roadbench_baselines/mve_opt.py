@@ -22,6 +22,7 @@ directions, and the objective is smooth).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -55,10 +56,17 @@ class _MVEOptimiser(roadbench.Estimator):
         if self.options["objective"] not in KINDS:
             raise ValueError(f"{self.name}: objective must be one of {', '.join(KINDS)}")
 
+    #: The population optimiser and the name of its population-size argument.
+    optimiser: ClassVar[Callable[..., OptimizeResult]]
+    population_arg: ClassVar[str]
+
     def _optimise(
         self, objective: MVEObjective, rng: np.random.Generator, budget: int
-    ) -> OptimizeResult:  # pragma: no cover - overridden
-        raise NotImplementedError
+    ) -> OptimizeResult:
+        return type(self).optimiser(
+            objective, objective.lower, objective.upper, rng, budget=budget,
+            **{self.population_arg: int(self.options["population"])},
+        )
 
     def estimate(self, task: roadbench.Task) -> roadbench.Estimate:
         opts = self.options
@@ -108,14 +116,8 @@ class MVECuckoo(_MVEOptimiser):
     name = "mve-cuckoo"
     version = "1"
     description = "paper's method: MVE profile, vehicle parameters by cuckoo search on J2/J1"
-
-    def _optimise(
-        self, objective: MVEObjective, rng: np.random.Generator, budget: int
-    ) -> OptimizeResult:
-        return cuckoo_search(
-            objective, objective.lower, objective.upper, rng,
-            budget=budget, n_nests=int(self.options["population"]),
-        )
+    optimiser = cuckoo_search
+    population_arg = "n_nests"
 
 
 class MVEPSO(_MVEOptimiser):
@@ -124,11 +126,5 @@ class MVEPSO(_MVEOptimiser):
     name = "mve-pso"
     version = "1"
     description = "MVE profile, vehicle parameters by particle swarm (constriction) on J2/J1"
-
-    def _optimise(
-        self, objective: MVEObjective, rng: np.random.Generator, budget: int
-    ) -> OptimizeResult:
-        return particle_swarm(
-            objective, objective.lower, objective.upper, rng,
-            budget=budget, n_particles=int(self.options["population"]),
-        )
+    optimiser = particle_swarm
+    population_arg = "n_particles"
