@@ -19,6 +19,7 @@ def pair():
     return fast, ref
 
 
+@pytest.mark.ci  # 20-30 s: run by .ci/run (-m ci), out of the default run
 def test_wheel_forces_agree_to_1e_3(pair):
     fast, ref = pair
     np.testing.assert_array_equal(fast.t, ref.t)
@@ -28,6 +29,7 @@ def test_wheel_forces_agree_to_1e_3(pair):
     assert err < 1e-3 * np.abs(ref.force - ref.force.mean(axis=0)).max()
 
 
+@pytest.mark.ci  # 20-30 s: run by .ci/run (-m ci), out of the default run
 def test_deflections_and_accelerations_agree(pair):
     fast, ref = pair
     # Newmark's period error (ω dt)²/12 ~ 2e-4 at the 15 Hz wheel hop bounds these

@@ -50,6 +50,7 @@ def test_registered_and_options_validated():
         MVEPSO(objective="J5")
 
 
+@pytest.mark.ci  # 20-30 s: run by .ci/run (-m ci), out of the default run
 def test_cuckoo_j1_recovers_five_parameters_without_noise(cache):
     """The paper's Table 5 setting: five unknowns (Mv, Iv, ks1, cs1, cs2), no noise, J1,
     cuckoo search and polish with 6 000 evaluations. Measured: every error within 0.3 %,

@@ -144,6 +144,7 @@ def _cli(*args, env=None):
                             env=env, text=True)
 
 
+@pytest.mark.ci  # 20-30 s: run by .ci/run (-m ci), out of the default run
 def test_sigkill_and_resume_loses_and_duplicates_nothing(tmp_path):
     env = {**os.environ, "ROADBENCH_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "run"
@@ -211,6 +212,7 @@ def test_truth_isolation_a_snooping_plugin_finds_nothing(plugins, cache, tmp_pat
     assert not _has_run(arrays, truth.states[:32, 6])
 
 
+@pytest.mark.ci  # 20-30 s: run by .ci/run (-m ci), out of the default run
 def test_quick_suite_identical_sequential_two_processes_and_dask_four_workers(cache, tmp_path):
     pytest.importorskip("dask.distributed")
     from roadbench import suite
