@@ -224,10 +224,34 @@ class Slow(_Base):
         return self.good(task)
 
 
+#: Module state a forked worker may change: the next worker must not see the change.
+CALLS = [0]
+
+
+class Counts(_Base):
+    """Counts its calls in module state and reports who it is: its pid, its parent's (the
+    fork server's, when forked) and whether its memory is readable by other processes."""
+
+    name = "t-counts"
+
+    def estimate(self, task):
+        import ctypes
+
+        CALLS[0] += 1
+        mean_before = float(np.mean([1.0, 3.0]))
+        np.mean = lambda *a, **k: 42.0  # a monkeypatch that must not outlive this estimate
+        dumpable = ctypes.CDLL(None).prctl(3, 0, 0, 0, 0)  # PR_GET_DUMPABLE
+        est = self.good(task)
+        est.info.update(calls=CALLS[0], mean_before=mean_before, pid=os.getpid(), ppid=os.getppid(),
+                        dumpable=int(dumpable), sid=os.getsid(0))
+        return est
+
+
 @roadbench.hookimpl
 def register_estimators(register):
     for cls in (Zero, Raises, ReturnsNaN, ReturnsInf, WrongShape, MissingParameter,
                 WrongParameter, NotAnEstimate, Sleeps, BusyLoops, EatsMemory, Exits,
-                HardExits, KillsItself, Chatty, Mutates, Snoop, Slow):
+                HardExits, KillsItself, Chatty, Mutates, Snoop, Slow, Counts):
         register(cls)
+
 

@@ -182,14 +182,15 @@ def test_interrupt_stops_promptly_keeps_finished_rows_exit_130(tmp_path, sig, cl
     store = ResultsStore(out)
     deadline = time.monotonic() + 240
     try:
-        # wait for the four quick rows (reference and t-zero of both scenarios)
+        # wait for the six quick rows (the reference, the mve-nominal anchor and t-zero
+        # of both scenarios); t-sleeps sleeps for an hour
         while time.monotonic() < deadline and p.poll() is None:
-            if store.path.exists() and len(store.read()) >= 4:
+            if store.path.exists() and len(store.read()) >= 6:
                 break
             time.sleep(0.2)
         assert p.poll() is None, p.communicate()
         before = store.read()
-        assert len(before) == 4
+        assert len(before) == 6 and "t-sleeps" not in {r["estimator"] for r in before}
         t0 = time.monotonic()
         p.send_signal(sig)
         code = p.wait(timeout=30)
@@ -204,7 +205,7 @@ def test_interrupt_stops_promptly_keeps_finished_rows_exit_130(tmp_path, sig, cl
     assert elapsed < 10.0  # measured about 0.5 s; generous because the machine is shared
     rows = store.read()
     assert rows == before  # every finished row kept; the interrupted workers are no rows
-    assert "interrupted: 4 finished row(s) kept" in err and "rerun the same" in err
+    assert "interrupted: 6 finished row(s) kept" in err and "rerun the same" in err
     assert all(r["status"] == "ok" for r in rows)
 
 

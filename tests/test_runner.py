@@ -34,9 +34,9 @@ def test_rows_scores_and_reference(plugins, cache, tmp_path):
     df = s.results
     assert s.written == 6 and s.failed == 0 and len(df) == 6
     assert set(df["estimator"]) == {REFERENCE, "mve-nominal", "t-zero"}
-    ref = df[df.estimator == REFERENCE].set_index("scenario")
-    nom = df[df.estimator == "mve-nominal"].set_index("scenario")
-    zero = df[df.estimator == "t-zero"].set_index("scenario")
+    ref = df[df.estimator == REFERENCE].set_index("scenario").sort_index()
+    nom = df[df.estimator == "mve-nominal"].set_index("scenario").sort_index()
+    zero = df[df.estimator == "t-zero"].set_index("scenario").sort_index()
     # the reference knows the vehicle: it beats the nominal vehicle, which beats a flat road
     assert np.all(ref["rmse_m"] < nom["rmse_m"]) and np.all(nom["rmse_m"] < zero["rmse_m"])
     # a flat estimate has nRMSE = 1 exactly (RMSE of the mean-removed truth / its RMS)

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from roadbench.bench.estimator import Estimate, Estimator
+from roadbench.bench.forkserver import serving
 from roadbench.bench.plugins import get_estimator
 from roadbench.bench.store import ResultsStore, row_key
 from roadbench.bench.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
@@ -143,7 +144,7 @@ def run_online(
     by_scenario: dict[Scenario, list[str]] = {}
     for s, n in pending:
         by_scenario.setdefault(s, []).append(n)
-    with cf.ThreadPoolExecutor(max_workers=jobs or os.cpu_count() or 1) as pool:
+    with serving(), cf.ThreadPoolExecutor(max_workers=jobs or os.cpu_count() or 1) as pool:
         for s, names in by_scenario.items():
             try:
                 task, truth = _prepare(s, cache)

@@ -21,6 +21,7 @@ rows carry the key's fingerprint, which is part of their key (README "Security m
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import json
 import os
 import signal
@@ -38,6 +39,7 @@ import pandas as pd
 
 from roadbench._version import __version__
 from roadbench.bench.estimator import Estimate, InvalidEstimate, validate_estimate
+from roadbench.bench.forkserver import make_undumpable, serving
 from roadbench.bench.plugins import get_estimator
 from roadbench.bench.scoring import score
 from roadbench.bench.store import ResultsStore, canonical_options, fingerprint, row_key
@@ -198,22 +200,6 @@ def _prepare(scenario: Scenario, cache: DriveCache | None) -> tuple[Task, Truth]
     return make_task(scenario, cache)
 
 
-def _make_undumpable() -> None:
-    """``prctl(PR_SET_DUMPABLE, 0)``: no other process of this user (and none of another)
-    may read this process's memory, environment or file descriptors through ``/proc`` or
-    ptrace. Linux only; elsewhere a no-op (README "Security model")."""
-    import ctypes
-    import ctypes.util
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    PR_SET_DUMPABLE = 4
-    if libc.prctl(PR_SET_DUMPABLE, 0, 0, 0, 0) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_DUMPABLE, 0) failed")
-
-
 def _make_executor(executor: str, jobs: int, scheduler: str | None):
     if executor == "process":
         return cf.ThreadPoolExecutor(max_workers=jobs), None
@@ -322,7 +308,7 @@ def run(
     key_fp, hidden = "", secret is not None
     if hidden:
         check_sandbox()  # before any work: a worker that cannot start is bad input
-        _make_undumpable()
+        make_undumpable()
         scenarios = [s.keyed(secret) for s in scenarios]
         key_fp = secret.fingerprint
         Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -382,6 +368,9 @@ def run(
     else:
         pool, client = executor, None
     local = isinstance(executor, str) and executor == "process"
+    servers = contextlib.ExitStack()
+    if local:  # estimates forked from pre-imported per-thread servers (bench.forkserver)
+        servers.enter_context(serving())
     futures: dict[cf.Future, tuple[dict[str, Any], Task, Truth]] = {}
     try:
         for s, entries in pending.items():
@@ -433,6 +422,7 @@ def run(
             client.close()
         elif isinstance(executor, str):
             pool.shutdown(wait=not stop.is_set(), cancel_futures=True)
+        servers.close()
     return RunSummary(Path(out_dir), written, skipped, failed, time.perf_counter() - t_start,
                       store.frame())
 

@@ -139,10 +139,10 @@ def _copy_kernel_cache(dest: Path) -> bool:
     return True
 
 
-def _sandbox_prefix(tmp: Path, sandbox: bool) -> list[str]:
-    """The command prefix that runs the child as the sandbox user (root parents only),
-    after handing it its private directory: util-linux's ``setpriv``, which drops the
-    user, group, supplementary groups and every capability before it runs Python.
+def _sandbox_prefix(sandbox: bool) -> list[str]:
+    """The command prefix that runs a process as the sandbox user (root parents only):
+    util-linux's ``setpriv``, which drops the user, group, supplementary groups and every
+    capability before it runs Python.
 
     Not ``Popen(user=...)``: that makes CPython ``fork()`` instead of ``vfork()``, and a
     ``fork()`` from a thread of a parent whose allocator (pyarrow's jemalloc) has its own
@@ -156,10 +156,16 @@ def _sandbox_prefix(tmp: Path, sandbox: bool) -> list[str]:
     if setpriv is None:
         raise SandboxError("a hidden run as root drops each worker to an unprivileged user "
                            "with util-linux's setpriv, which is not installed")
-    for p in (tmp, *tmp.rglob("*")):
-        os.chown(p, uid, gid)
     return [setpriv, f"--reuid={uid}", f"--regid={gid}", "--clear-groups",
             "--no-new-privs", "--"]
+
+
+def _hand_over(tmp: Path, sandbox: bool) -> None:
+    """Give ``tmp`` and everything in it to the sandbox user (root parents only)."""
+    user = sandbox_user() if sandbox else None
+    if user is not None:
+        for p in (tmp, *tmp.rglob("*")):
+            os.chown(p, user[0], user[1])
 
 
 def check_sandbox() -> None:
@@ -169,11 +175,14 @@ def check_sandbox() -> None:
     with tempfile.TemporaryDirectory(prefix="roadbench-sandbox-check-") as tmp:
         tmp = Path(tmp)
         try:
+            env = _child_env(tmp, True)
+            prefix = _sandbox_prefix(True)
+            _hand_over(tmp, True)
             proc = subprocess.run(
-                [*_sandbox_prefix(tmp, True), sys.executable, "-c",
+                [*prefix, sys.executable, "-c",
                  "import os, roadbench.bench.worker; assert os.geteuid() != 0 or "
                  f"{user is None!r}"], cwd=tmp,
-                env=_child_env(tmp, True), capture_output=True, text=True,
+                env=env, capture_output=True, text=True,
             )
         except OSError as exc:
             proc = subprocess.CompletedProcess([], 1, "", f"{exc.strerror}: {exc.filename}")
@@ -235,37 +244,92 @@ def run_isolated(
         (tmp / "job.json").write_text(json.dumps({
             "estimator": estimator, "options": options or {}, "memory_limit": memory_limit,
             "online_chunk": online_chunk,
+            # a forked child sets these itself (a fresh worker has them in its environment)
+            "env": {"HOME": str(tmp), "TMPDIR": str(tmp)} if sandbox else {},
         }))
-        env = _child_env(tmp, sandbox)
         log = tmp / "output.log"
         log.touch()
-        prefix = _sandbox_prefix(tmp, sandbox)
         t0 = time.perf_counter()
-        with open(log, "wb") as out:
-            proc = subprocess.Popen(
-                [*prefix, sys.executable, "-m", "roadbench.bench.worker", str(tmp)],
-                cwd=tmp, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=out,
-                start_new_session=True,
-            )
-            try:
-                while True:
-                    try:
-                        code = proc.wait(timeout=_POLL_S)
-                        break
-                    except subprocess.TimeoutExpired:
-                        pass
-                    if stop is not None and stop.is_set():
-                        _kill(proc)
-                        return WorkerResult("interrupted", error="interrupted (SIGINT/SIGTERM)",
-                                            wall_s=time.perf_counter() - t0)
-                    if timeout is not None and time.perf_counter() - t0 > timeout:
-                        _kill(proc)
-                        return WorkerResult("timeout", error=f"exceeded the {timeout:g} s "
-                                            "timeout", wall_s=time.perf_counter() - t0,
-                                            log_tail=_tail(log))
-            finally:
-                _kill(proc)
+        child = _start(tmp, log, sandbox)
+        try:
+            while True:
+                code = child.wait(_POLL_S)
+                if code is not None:
+                    break
+                if stop is not None and stop.is_set():
+                    child.kill()
+                    return WorkerResult("interrupted", error="interrupted (SIGINT/SIGTERM)",
+                                        wall_s=time.perf_counter() - t0)
+                if timeout is not None and time.perf_counter() - t0 > timeout:
+                    child.kill()
+                    return WorkerResult("timeout", error=f"exceeded the {timeout:g} s "
+                                        "timeout", wall_s=time.perf_counter() - t0,
+                                        log_tail=_tail(log))
+        finally:
+            child.kill()
         return _collect(tmp, code, log)
+
+
+def _start(tmp: Path, log: Path, sandbox: bool) -> Any:
+    """Start the worker for the task in ``tmp``: forked from this thread's server inside
+    :func:`roadbench.bench.forkserver.serving`, else (or if the server fails) a fresh
+    interpreter. Returns a handle with ``wait(timeout) -> exit code | None`` and
+    ``kill()``."""
+    from roadbench.bench import forkserver
+
+    session = forkserver.current_session()
+    if session is not None:
+        try:
+            server = session.server(_server_key(sandbox), lambda: _start_server(sandbox))
+            _hand_over(tmp, sandbox)
+            return server.start(tmp)
+        except OSError:
+            pass  # a fresh interpreter for this estimate
+    env = _child_env(tmp, sandbox)
+    prefix = _sandbox_prefix(sandbox)
+    _hand_over(tmp, sandbox)
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            [*prefix, sys.executable, "-m", "roadbench.bench.worker", str(tmp)],
+            cwd=tmp, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=out,
+            start_new_session=True,
+        )
+    return _ProcessChild(proc)
+
+
+def _server_key(sandbox: bool) -> tuple:
+    """What a server's state depends on: a thread reuses its server only for the same."""
+    return (sandbox, tuple(sorted(worker_env().items())))
+
+
+def _start_server(sandbox: bool) -> Any:
+    from roadbench.bench.forkserver import ForkServer
+
+    home = Path(tempfile.mkdtemp(prefix="roadbench-forkserver-"))
+    try:
+        env = _child_env(home, sandbox)
+        prefix = _sandbox_prefix(sandbox)
+        _hand_over(home, sandbox)
+        return ForkServer(env, prefix, home, sandbox)
+    except BaseException:
+        shutil.rmtree(home, ignore_errors=True)
+        raise
+
+
+class _ProcessChild:
+    """:func:`_start`'s handle of a fresh interpreter."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+
+    def wait(self, timeout: float) -> int | None:
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill(self) -> None:
+        _kill(self.proc)
 
 
 def _kill(proc: subprocess.Popen) -> None:
@@ -329,6 +393,8 @@ def _watch_parent(parent: int) -> None:
 def _child(tmp: Path) -> None:
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     job = json.loads((tmp / "job.json").read_text())
+    os.environ.update(job.get("env") or {})
+    tempfile.tempdir = None  # TMPDIR may have changed (a forked child)
     limit = job.get("memory_limit")
     if limit:
         import resource

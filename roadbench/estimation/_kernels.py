@@ -501,3 +501,32 @@ def mve_loop(
     if bad >= 0:
         raise ValueError("R~ = C P C' + R is not positive definite; R must be positive definite")
     return x_hat, d_hat
+
+
+_NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop")
+
+
+def preload(freeze: bool = False) -> int:
+    """Load every compiled overload of the kernels that numba's cache index holds (no
+    compilation when the cache is current), e.g. in a worker server before it forks.
+    ``freeze``: afterwards the kernels neither read nor write cache files (a new
+    signature compiles in memory only). Returns how many overloads were loaded; 0
+    without numba. Uses numba's cache internals, and does nothing if they differ."""
+    if _numba() is None:
+        return 0
+    from numba.core.caching import NullCache
+
+    n = 0
+    for name in _NAMES:
+        disp = _compiled(name)
+        try:
+            magic = disp.targetctx.codegen().magic_tuple()
+            for key in disp._cache._cache_file._load_index():
+                if key[1] == magic:
+                    disp.compile(key[0])
+                    n += 1
+        except Exception:  # noqa: BLE001 - another numba's internals: a fresh load later
+            pass
+        if freeze:
+            disp._cache = NullCache()
+    return n

@@ -201,7 +201,9 @@ def table5_columns(seeds: set[int], path: Path, jobs: int | None = None,
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(cases), desc="Table 5 sets 2-5", unit="task")
-    with cf.ThreadPoolExecutor(max_workers=jobs) as pool:  # each drives one worker process
+    from roadbench.bench.forkserver import serving
+
+    with serving(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:  # one worker each
         futures = [pool.submit(_table5_case, u, sd, "mve-cuckoo-j1", options, cache)
                    for u, sd in cases]
         for fut in cf.as_completed(futures):
