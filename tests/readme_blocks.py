@@ -39,8 +39,9 @@ NOT_RUN: dict[str, str] = {
     "python -m pytest -m bench": "speed measurements: they need a quiet machine",
     "bash .ci/run": "it is what runs these blocks",
     "roadbench paper --fast": "minutes of optimisation (4 min 21 s on 2 cores)",
-    "roadbench paper --jobs 2": "the whole reproduction: 22 min 49 s on 2 cores",
-    "roadbench paper --fast --jobs 2": "minutes of optimisation (4 min 21 s on 2 cores)",
+    "roadbench paper --jobs 2": "the whole reproduction: 4 min 38 s on 2 cores with drives "
+                                "cached, plus simulating them on a fresh clone",
+    "roadbench paper --fast --jobs 2": "minutes of optimisation and simulation",
     'roadbench run --suite standard --estimator mve-nominal --estimator axle-displacement '
     '--estimator ekf-augmented --estimator mve-cuckoo --estimator mve-pso --estimator '
     'mve-cuckoo-w --estimator mve-cuckoo-j1 --secret-key "$KEY" --out "$HIDDEN" --jobs 2':
