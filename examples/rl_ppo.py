@@ -88,7 +88,8 @@ def main() -> int:
     ap.add_argument("--n-steps", type=int, default=256, help="rollout steps per env")
     ap.add_argument("--batch-size", type=int, default=512)
     ap.add_argument("--n-epochs", type=int, default=5)
-    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--lr", type=float, default=3e-3,
+                    help="initial learning rate, decayed linearly in wall time to 0 at --minutes")
     ap.add_argument("--log-std-init", type=float, default=-3.5)
     ap.add_argument("--net-arch", type=str, default="", help="hidden sizes, e.g. '64,64'")
     ap.add_argument("--no-test", action="store_true", help="validation curve only (tuning)")
@@ -123,14 +124,18 @@ def main() -> int:
 
     venv = make_vec_env(lambda: env_of(TRAIN), n_envs=args.n_envs, seed=args.seed,
                         vec_env_cls=DummyVecEnv)
+    t_start = time.perf_counter()
+
+    def learning_rate(_progress_remaining: float) -> float:  # SB3 calls it once per update
+        return args.lr * max(0.0, 1.0 - (time.perf_counter() - t_start) / (60 * args.minutes))
+
     arch = [int(x) for x in args.net_arch.split(",") if x.strip()]
     model = PPO("MultiInputPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size,
-                n_epochs=args.n_epochs, learning_rate=args.lr, gamma=0.0, gae_lambda=1.0,
+                n_epochs=args.n_epochs, learning_rate=learning_rate, gamma=0.0, gae_lambda=1.0,
                 ent_coef=0.0, policy_kwargs={"net_arch": arch, "log_std_init": args.log_std_init},
                 seed=args.seed, verbose=0, device="cpu")
     val_envs = [env_of(VALID) for _ in VALID.scenarios()]
     curve: list[tuple[int, float, float, float]] = []
-    t_start = time.perf_counter()
 
     def predict(batch):
         return model.predict(batch, deterministic=True)[0]
@@ -158,7 +163,8 @@ def main() -> int:
             return time.perf_counter() - t_start < 60 * args.minutes
 
     model.learn(total_timesteps=10**10, callback=Curve())
-    record()
+    if curve[-1][0] != model.num_timesteps:
+        record()
     print(f"| training | {model.num_timesteps} steps, {curve[-1][1] / 60:.1f} min, "
           f"{model.num_timesteps / curve[-1][1]:.0f} steps/s, load {os.getloadavg()} |")
     c = np.array(curve)
