@@ -80,7 +80,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=30.0,
                     help="wall-time budget of the training (evaluations included)")
-    ap.add_argument("--eval-every", type=int, default=200_000, help="steps between evaluations")
+    ap.add_argument("--eval-every", type=int, default=500_000, help="steps between evaluations")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=1)
     ap.add_argument("--history", type=int, default=0)
