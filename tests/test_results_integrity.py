@@ -317,3 +317,30 @@ def test_memory_estimate_bounds_the_traced_peak(length, speed):
         tracemalloc.stop()
     est = drive_memory_bytes(drive.n_samples, default_modes(pav))
     assert peak <= est <= 3 * peak, (peak, est)
+
+
+@pytest.mark.ci  # a few drives and estimates; bit-identity is of this machine's build
+@pytest.mark.parametrize("board, scenario", [
+    ("leaderboard/runs/standard", "w2-A-v25-n5-u8-car-mems-s0"),
+    ("leaderboard/runs/standard", "w2-C-v10-n0-u8-truck-lab-s1"),
+    ("leaderboard/runs/standard-v1", "A-v15-n10-u8-s0"),
+    ("leaderboard/runs/standard-v1", "C-v5-n5-u5-s1"),
+])
+def test_committed_rows_reproduce_bit_for_bit(board, scenario, tmp_path):
+    """A public board is only reproducible if re-running a row gives its committed numbers
+    exactly. The reference is the committed store; re-run here through the runner (forked
+    workers) for the fast baselines. It fails on a numerical change that kept the
+    estimator's version: the paper world's `mve-nominal` rows differed in the 15th digit
+    from a re-run until they were recomputed (the compiled MVE loop had not been
+    versioned). Bit-identity holds on the platform that wrote the boards (CI here);
+    another CPU or BLAS may differ in the last digits."""
+    committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
+    names = ["mve-nominal", "ekf-augmented"]
+    again = run(names, [scenario], tmp_path, jobs=2, progress=False, reference=False,
+                oracle=False).results.set_index(["estimator", "scenario"])
+    for name in names:
+        new, old = again.loc[(name, scenario)], committed.loc[(name, scenario)]
+        assert str(new["version"]) == str(old["version"])
+        for col in ("nrmse", "rmse_m", "rmse_front_m", "rmse_rear_m", "param_error_pct",
+                    "iri_est"):
+            assert float(new[col]) == float(old[col]), (name, col)
