@@ -226,6 +226,8 @@ class Slow(_Base):
 
 #: Module state a forked worker may change: the next worker must not see the change.
 CALLS = [0]
+#: Which process imported this module (a fork server, or the estimate's own process).
+IMPORTED_BY = os.getpid()
 
 
 class Counts(_Base):
@@ -242,6 +244,9 @@ class Counts(_Base):
         np.mean = lambda *a, **k: 42.0  # a monkeypatch that must not outlive this estimate
         dumpable = ctypes.CDLL(None).prctl(3, 0, 0, 0, 0)  # PR_GET_DUMPABLE
         est = self.good(task)
+        numba = sys.modules.get("numba")
+        est.info.update(imported_by=IMPORTED_BY, home=os.environ.get("HOME", ""),
+                        numba_cache=str(numba.config.CACHE_DIR) if numba else "")
         est.info.update(calls=CALLS[0], mean_before=mean_before, pid=os.getpid(), ppid=os.getppid(),
                         dumpable=int(dumpable), sid=os.getsid(0))
         return est

@@ -5,6 +5,7 @@ timeouts and interrupts kill only the estimate), and servers that end with their
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import threading
 import time
@@ -100,3 +101,21 @@ def test_threads_get_their_own_servers(plugins, task):
         res = list(pool.map(one, range(2)))
     assert all(r.status == "ok" for r in res)
     assert res[0].estimate.info["ppid"] != res[1].estimate.info["ppid"]
+
+
+def test_hidden_run_children_import_the_plugins_and_keep_numba_caches_private(plugins, task):
+    """In a hidden run nothing a plugin binds at import may be shared by two estimates
+    forked from one server: the plugin module is imported by each child (public runs:
+    by the server, the control), and numba's cache directory is the child's own."""
+    with serving():
+        public = run_isolated(task, "t-counts")
+        hidden = [run_isolated(task, "t-counts", sandbox=True) for _ in range(2)]
+    assert public.status == "ok" and all(h.status == "ok" for h in hidden)
+    assert public.estimate.info["imported_by"] == public.estimate.info["ppid"]  # the server
+    a, b = (h.estimate.info for h in hidden)
+    assert a["ppid"] == b["ppid"]  # one server forked both
+    for info in (a, b):
+        assert info["imported_by"] == info["pid"]  # imported in the child itself
+        if importlib.util.find_spec("numba") is not None:  # the server loaded the kernels
+            assert info["numba_cache"] == os.path.join(info["home"], "numba-cache")
+    assert a["home"] != b["home"]

@@ -18,7 +18,8 @@ What the server is, and why it keeps the isolation:
   (``prctl(PR_SET_DUMPABLE, 0)``, inherited by its children), so no child can ptrace or
   read the memory of the server or of another child; in a hidden run the compiled
   kernels are loaded before the first fork and the children never read or write a numba
-  cache file (nothing on disk is shared between estimates).
+  cache file, and the plugins are imported in each child, not in the server (nothing on
+  disk is shared between estimates).
 - it dies with the thread that started it (``PR_SET_PDEATHSIG``) and when its pipe closes.
 
 Protocol, one line each way: parent → server ``<task directory>``; server → parent
@@ -100,8 +101,11 @@ class ForkServer:
         finally:
             log.close()
         if self._readline(_START_TIMEOUT_S) != "ready":
+            from roadbench.bench.worker import _tail
+
+            tail = _tail(home / "server.log") or "no output"
             self.close(kill=True)
-            raise OSError(f"the worker server did not start: {_tail(home / 'server.log')}")
+            raise OSError(f"the worker server did not start: {tail}")
 
     def _readline(self, timeout: float | None) -> str | None:
         """The next line from the server, or None if none came within ``timeout``;
@@ -229,17 +233,14 @@ def current_session() -> _Session | None:
     return _sessions[-1] if _sessions and enabled() else None
 
 
-def _tail(path: Path) -> str:
-    try:
-        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
-    except OSError:
-        return "no output"
-    return lines[-1][-300:] if lines else "no output"
-
-
 # ------------------------------------------------------------------------------ server
 def _preload(sandbox: bool) -> None:
-    """Import what estimates need and load the compiled kernels, once, in the server."""
+    """Import what estimates need and load the compiled kernels, once, in the server.
+
+    In a hidden run (``sandbox``) the plugins are *not* imported here but in each child:
+    what a plugin sets up at import (a numba cache of its own functions, a file under
+    HOME) is then bound to that child's private directory, never to one shared by the
+    estimates this server forks."""
     import numpy  # noqa: F401
     import pandas  # noqa: F401  (a Task's measurements are DataFrames)
     import scipy.linalg  # noqa: F401
@@ -247,12 +248,17 @@ def _preload(sandbox: bool) -> None:
     import scipy.signal  # noqa: F401
 
     import roadbench.bench.online  # noqa: F401
+    import roadbench.estimation.engine  # noqa: F401
+    import roadbench.estimation.objectives  # noqa: F401
+    import roadbench.estimation.optimize  # noqa: F401
+    import roadbench.estimation.reconstruction  # noqa: F401
     import roadbench.scenarios.task  # noqa: F401
     from roadbench.bench.plugins import estimators
     from roadbench.estimation import _kernels
 
-    with contextlib.suppress(Exception):  # a broken plugin: each child reports it
-        estimators()
+    if not sandbox:
+        with contextlib.suppress(Exception):  # a broken plugin: each child reports it
+            estimators()
     _kernels.preload(freeze=sandbox)
 
 

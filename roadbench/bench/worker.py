@@ -245,7 +245,8 @@ def run_isolated(
             "estimator": estimator, "options": options or {}, "memory_limit": memory_limit,
             "online_chunk": online_chunk,
             # a forked child sets these itself (a fresh worker has them in its environment)
-            "env": {"HOME": str(tmp), "TMPDIR": str(tmp)} if sandbox else {},
+            "env": {"HOME": str(tmp), "TMPDIR": str(tmp),
+                    "NUMBA_CACHE_DIR": str(tmp / "numba-cache")} if sandbox else {},
         }))
         log = tmp / "output.log"
         log.touch()
@@ -395,6 +396,10 @@ def _child(tmp: Path) -> None:
     job = json.loads((tmp / "job.json").read_text())
     os.environ.update(job.get("env") or {})
     tempfile.tempdir = None  # TMPDIR may have changed (a forked child)
+    if "NUMBA_CACHE_DIR" in (job.get("env") or {}) and "numba" in sys.modules:
+        # numba read its configuration when the server imported it: a plugin's own
+        # cached functions must use this estimate's private directory
+        sys.modules["numba"].config.CACHE_DIR = job["env"]["NUMBA_CACHE_DIR"]
     limit = job.get("memory_limit")
     if limit:
         import resource
