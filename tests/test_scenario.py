@@ -84,7 +84,9 @@ def test_suites():
     assert 4 <= len(suite("quick-v1")) <= 6
     assert {s.world for s in suite("quick")} == {2}
     new = suite("standard")
-    assert len(new) == 192 and len({s.id for s in new}) == 192 and {s.world for s in new} == {2}
+    # 2 x 2 x 2 x 4 x 3 conditions x 4 seeds; each id its own road (seeds 0-3)
+    assert len(new) == 384 and len({s.id for s in new}) == 384 and {s.world for s in new} == {2}
+    assert {s.seed for s in new} == {0, 1, 2, 3}
     assert {s.id for s in suite("quick")} <= {s.id for s in new}  # CI checks quick on it
     assert {s.vehicle for s in new} == {"paper", "car", "suv", "truck"}
     assert {s.sensor for s in new} == {"ideal", "lab", "mems"}

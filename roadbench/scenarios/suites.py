@@ -35,16 +35,17 @@ def _standard_v1() -> list[str]:
 #: sensor axis has the grades with displacement channels, which the paper's MVE needs:
 #: on ``phone`` (accelerations only) every MVE-based built-in fails by design, so a third
 #: of the suite would rank nothing but that (any id can still name ``phone``). Every
-#: world-2 scenario is its own road, worn vehicle and noise, so the 192 scenarios are 192
-#: independent draws; two seeds per condition give the bootstrap its two levels and
-#: halve the sampling error of the hidden-versus-public comparison against one seed.
+#: world-2 scenario is its own road, worn vehicle and noise, so the 384 scenarios are 384
+#: independent draws. Four seeds per condition: with two (192 draws) the medians of the
+#: estimators whose nRMSE spreads widest still moved by 10-15 % from one draw of the
+#: roads to another (hidden against public, README "Results"); four halve that variance.
 STANDARD_V2_AXES: dict[str, tuple] = {
     "noise_pct": (0, 5),
     "speed": (10, 25),
     "road_class": ("A", "C"),
     "vehicle": ("paper", "car", "suv", "truck"),
     "sensor": ("ideal", "lab", "mems"),
-    "seed": (0, 1),
+    "seed": (0, 1, 2, 3),
 }
 
 
@@ -84,8 +85,8 @@ def _paper() -> list[str]:
 SUITES = {
     "quick": (_quick, "world 2: 5 scenarios over the fleet, the sensor grades, classes A/C"),
     "standard": (_standard, "world 2: noise {0,5} % x speed {10,25} m/s x class {A,C} x "
-                 "vehicle {paper,car,suv,truck} x sensor {ideal,lab,mems} x seeds {0,1}, u8: "
-                 "192 scenarios, each its own road"),
+                 "vehicle {paper,car,suv,truck} x sensor {ideal,lab,mems} x seeds {0,1,2,3}, u8: "
+                 "384 scenarios, each its own road"),
     "quick-v1": (_quick_v1, "the paper's world: 5 scenarios over classes A-C, 5-25 m/s, "
                  "0-10 % noise, u5/u8 (CI baseline)"),
     "standard-v1": (_standard_v1, "the paper's world: noise {0,5,10} % x speed {5,15,25} m/s "
