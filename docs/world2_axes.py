@@ -4,7 +4,7 @@
 
 For each axis (class, speed, noise, vehicle, sensor) and value: the median nRMSE of
 each estimator over the scenarios where all of them have an ok row, and in brackets the
-medians of seed 0 and seed 1 separately (the seed-to-seed range). Then, for the oracle
+medians of each seed separately (the seed-to-seed range). Then, for the oracle
 and the reference, whether each axis moves the median by more than that spread, with a
 Mann-Whitney test (each world-2 scenario is its own road: independent draws); last, per
 estimator, the share of scenarios on which its nRMSE is more than 5 % below the
