@@ -11,9 +11,17 @@ candidate per call. All three are in the group ``objective-<kind>``; ``extra_inf
 holds evaluations per second and the speed-ups per evaluation measured in the same run
 (``speedup_vs_numpy``, ``speedup_vs_loop``). No timed asserts: the machine is shared,
 the ratios are the result (README "Performance").
+
+One core means one BLAS thread too (as in the benchmark's worker processes,
+``roadbench.bench.worker.worker_env``): the module pins every loaded OpenBLAS to one
+thread for its duration. Left multi-threaded on a shared machine, OpenBLAS's threads on
+the stacked 8x8 and 10x10 products (the matrix exponentials, the gains) made one
+population's evaluation 3-5x slower and its timing erratic.
 """
 
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 import pytest
@@ -28,6 +36,32 @@ pytestmark = pytest.mark.bench
 SCN = "A-v15-n10-u8-s0"
 POPULATION = 25
 _seconds: dict[tuple[str, str], float] = {}
+
+
+def _openblas_threads(count: int) -> list[tuple[object, int]]:
+    """Set every loaded OpenBLAS (numpy's, scipy's) to ``count`` threads for this
+    thread; returns ``(setter, previous count)`` pairs to restore."""
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh
+                            if "openblas" in ln.lower() and ".so" in ln})
+    except OSError:  # not Linux: leave the libraries alone
+        return []
+    done = []
+    for path in paths:
+        setter = getattr(ctypes.CDLL(path), "openblas_set_num_threads_local", None)
+        if setter is not None:
+            setter.restype, setter.argtypes = ctypes.c_int, [ctypes.c_int]
+            done.append((setter, int(setter(count))))
+    return done
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_blas_thread():
+    previous = _openblas_threads(1)
+    yield
+    for setter, count in previous:
+        setter(count)
 
 
 @pytest.fixture(scope="module")

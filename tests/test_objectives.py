@@ -359,7 +359,8 @@ def test_compiled_and_numpy_paths_agree(noisy, monkeypatch, kind):
     """The numba kernels (``roadbench.estimation._kernels``) against the pure-numpy path
     (strided scan, block powers, ``scipy.signal.sosfilt``), which share no loop code:
     objective values, set II, road input and ``z0*`` of the truth and 7 random candidates
-    within 1e-10 relative (measured 1e-14..1.2e-13; fastmath reorders sums)."""
+    within 1e-10 relative (measured 1e-14..1.2e-13 with the numpy SDA; with the compiled
+    SDA, whose fixed point differs by 5e-14 relative, up to 1.7e-11 on the values)."""
     task, truth = noisy
     obj = MVEObjective(task, kind)
     rng = np.random.default_rng(11)
@@ -372,6 +373,33 @@ def test_compiled_and_numpy_paths_agree(noisy, monkeypatch, kind):
         assert np.all(np.isfinite(want))
         scale = np.max(np.abs(want), axis=tuple(range(1, want.ndim)), keepdims=True)
         assert np.max(np.abs(got - want) / scale) < 1e-10
+
+
+@needs_numba
+def test_compiled_sda_equals_the_numpy_iteration(noisy):
+    """``_kernels.sda`` (batch-last, vectorised over the systems) vs the numpy SDA loop
+    of ``steady_prior_batch`` on the true vehicle and 24 random ones: the same
+    convergence flags and the same fixed point within 1e-12 relative (measured 5e-14:
+    the LU and the products round differently from LAPACK and BLAS)."""
+    task, truth = noisy
+    rng = np.random.default_rng(8)
+    car = truth.vehicle
+    params = np.vstack([[getattr(car, p) for p in PARAMETER_NAMES], _random_params(rng, 24)])
+    ac, gc = state_space_batch(params)
+    A, G = discretize_batch(ac, gc, task.dt)
+    C, H = measurement_batch(ac, gc, SET_I)
+    R = np.diag(noise_std(task, SET_I) ** 2)
+    Q = np.eye(8) * Q_DEFAULT
+    got, ok = steady_prior_batch(A, G, C, H, Q, R, compiled=True)
+    want, ok_ref = steady_prior_batch(A, G, C, H, Q, R, compiled=False)
+    assert ok.all() and ok_ref.all()
+    scale = np.max(np.abs(want), axis=(1, 2))
+    assert np.max(np.max(np.abs(got - want), axis=(1, 2)) / scale) < 1e-12
+    np.testing.assert_array_equal(got, np.swapaxes(got, 1, 2))  # symmetric, as numpy's
+    few, ok_few = steady_prior_batch(A, G, C, H, Q, R, max_iter=3, compiled=True)
+    few_ref, _ = steady_prior_batch(A, G, C, H, Q, R, max_iter=3, compiled=False)
+    assert not ok_few.any()  # the same iterate after 3 doublings, not converged
+    assert np.max(np.abs(few - few_ref)) < 1e-12 * np.max(np.abs(few_ref))
 
 
 @needs_numba

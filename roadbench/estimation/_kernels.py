@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop"]
+__all__ = [
+    "numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda",
+]
 
 
 @functools.cache
@@ -39,55 +41,66 @@ def numba_enabled() -> bool:
 def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store):
     """One pass over the window for S modes x B candidates (time outer, candidates inner).
 
-    ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (S, m, B) modal drive
+    ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (m, S, B) modal drive
     of ``y``; ``x0r``, ``x0i`` (S, B) modal start; ``cr``, ``ci`` (S, Q, B) output
-    coefficients (Re(c xi)); ``dout`` (Q, m, B) direct term; ``meas`` (N, q2) target with
+    coefficients (Re(c xi)); ``dout`` (m, Q, B) direct term; ``meas`` (N, q2) target with
     ``weights`` (q2,). Writes the outputs (N, Q, B) into ``out`` if ``store``; returns
-    J1 (B,) of the first q2 outputs.
+    J1 (B,) of the first q2 outputs. The per-sample loops run over flattened (S B) and
+    (Q B) rows wherever the sums allow it (few long loops, not many of length B); the
+    order of every sum is the plain one (direct term over j, then the modes over s).
     """
     n, m = y.shape
     S, B = lr.shape
     Q = cr.shape[1]
     q2 = meas.shape[1]
-    xr = x0r.copy()
-    xi = x0i.copy()
-    acc = np.empty((Q, B))
-    nr = np.empty(B)
-    ni = np.empty(B)
+    SB = S * B
+    QB = Q * B
+    lrf = lr.reshape(SB)
+    lif = li.reshape(SB)
+    urf = ur.reshape(m, SB)
+    uif = ui.reshape(m, SB)
+    df = dout.reshape(m, QB)
+    xr = x0r.copy().reshape(SB)
+    xi = x0i.copy().reshape(SB)
+    acc = np.empty(QB)
+    nr = np.empty(SB)
+    ni = np.empty(SB)
     j1 = np.zeros(B)
     for k in range(n):
-        for q in range(Q):
-            for b in range(B):
-                acc[q, b] = 0.0
-            for j in range(m):
-                yj = y[k, j]
-                for b in range(B):
-                    acc[q, b] += dout[q, j, b] * yj
+        for i in range(QB):
+            acc[i] = 0.0
+        for j in range(m):
+            yj = y[k, j]
+            for i in range(QB):
+                acc[i] += df[j, i] * yj
         for s in range(S):
+            o = s * B
             for q in range(Q):
+                a0 = q * B
                 for b in range(B):
-                    acc[q, b] += cr[s, q, b] * xr[s, b] - ci[s, q, b] * xi[s, b]
-            for b in range(B):
-                nr[b] = lr[s, b] * xr[s, b] - li[s, b] * xi[s, b]
-                ni[b] = lr[s, b] * xi[s, b] + li[s, b] * xr[s, b]
-            for j in range(m):
-                yj = y[k, j]
-                for b in range(B):
-                    nr[b] += ur[s, j, b] * yj
-                    ni[b] += ui[s, j, b] * yj
-            for b in range(B):
-                xr[s, b] = nr[b]
-                xi[s, b] = ni[b]
+                    acc[a0 + b] += cr[s, q, b] * xr[o + b] - ci[s, q, b] * xi[o + b]
+        for i in range(SB):
+            nr[i] = lrf[i] * xr[i] - lif[i] * xi[i]
+            ni[i] = lrf[i] * xi[i] + lif[i] * xr[i]
+        for j in range(m):
+            yj = y[k, j]
+            for i in range(SB):
+                nr[i] += urf[j, i] * yj
+                ni[i] += uif[j, i] * yj
+        for i in range(SB):
+            xr[i] = nr[i]
+            xi[i] = ni[i]
         for q in range(q2):
             mk = meas[k, q]
             wq = weights[q]
+            a0 = q * B
             for b in range(B):
-                e = acc[q, b] - mk
+                e = acc[a0 + b] - mk
                 j1[b] += wq * e * e
         if store:
-            for q in range(Q):
-                for b in range(B):
-                    out[k, q, b] = acc[q, b]
+            ok = out[k].reshape(QB)
+            for i in range(QB):
+                ok[i] = acc[i]
     return j1
 
 
@@ -122,32 +135,46 @@ def _wheelbase_energy_py(road, i0, frac, n_ov, sos, zi, out):
     ``W`` before normalisation): ``e_k = u_front(k) - u_rear(k + i0 + frac)`` (linear
     interpolation) over ``n_ov`` samples, mean removed, filtered by the second-order
     sections ``sos`` (scipy's ``sosfilt``, transposed direct form II) from the state
-    ``zi * e_0`` (``sosfilt_zi``); ``road`` (B, N, 2). Writes ``sum e_f²`` into ``out``."""
-    B = road.shape[0]
+    ``zi * e_0`` (``sosfilt_zi``); ``road`` (N, 2, B), candidates last. Writes
+    ``sum e_f²`` into ``out``. Time is the outer loop and the candidates the inner one
+    (each candidate's sums in time order), so the filter's dependency chain runs on all
+    candidates at once."""
+    B = road.shape[2]
     ns = sos.shape[0]
-    z = np.empty((ns, 2))
+    z0 = np.empty((ns, B))
+    z1 = np.empty((ns, B))
+    mean = np.zeros(B)
+    first = np.empty(B)
+    x = np.empty(B)
+    ee = np.zeros(B)
+    g = 1.0 - frac
+    for k in range(n_ov):
+        for b in range(B):
+            mean[b] += road[k, 0, b] - (g * road[k + i0, 1, b] + frac * road[k + i0 + 1, 1, b])
     for b in range(B):
-        mean = 0.0
-        for k in range(n_ov):
-            mean += road[b, k, 0] - ((1.0 - frac) * road[b, k + i0, 1]
-                                     + frac * road[b, k + i0 + 1, 1])
-        mean /= n_ov
-        first = road[b, 0, 0] - ((1.0 - frac) * road[b, i0, 1] + frac * road[b, i0 + 1, 1])
-        first -= mean
+        mean[b] /= n_ov
+        first[b] = road[0, 0, b] - (g * road[i0, 1, b] + frac * road[i0 + 1, 1, b])
+        first[b] -= mean[b]
+    for s in range(ns):
+        for b in range(B):
+            z0[s, b] = zi[s, 0] * first[b]
+            z1[s, b] = zi[s, 1] * first[b]
+    for k in range(n_ov):
+        for b in range(B):
+            x[b] = road[k, 0, b] - (g * road[k + i0, 1, b]
+                                    + frac * road[k + i0 + 1, 1, b]) - mean[b]
         for s in range(ns):
-            z[s, 0] = zi[s, 0] * first
-            z[s, 1] = zi[s, 1] * first
-        ee = 0.0
-        for k in range(n_ov):
-            x = road[b, k, 0] - ((1.0 - frac) * road[b, k + i0, 1]
-                                 + frac * road[b, k + i0 + 1, 1]) - mean
-            for s in range(ns):
-                yv = sos[s, 0] * x + z[s, 0]
-                z[s, 0] = sos[s, 1] * x - sos[s, 4] * yv + z[s, 1]
-                z[s, 1] = sos[s, 2] * x - sos[s, 5] * yv
-                x = yv
-            ee += x * x
-        out[b] = ee
+            s0, s1, s2, s4, s5 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            for b in range(B):
+                xb = x[b]
+                yv = s0 * xb + z0[s, b]
+                z0[s, b] = s1 * xb - s4 * yv + z1[s, b]
+                z1[s, b] = s2 * xb - s5 * yv
+                x[b] = yv
+        for b in range(B):
+            ee[b] += x[b] * x[b]
+    for b in range(B):
+        out[b] = ee[b]
 
 
 def _mve_loop_py(A, G, C, H, Q, R, y, x0, P0, x_hat, d_hat):
@@ -432,16 +459,169 @@ def _mve_loop_py(A, G, C, H, Q, R, y, x0, P0, x_hat, d_hat):
     return -1
 
 
+#: State dimension the SDA kernel is specialised for (the half-car's 8 states).
+_SDA_N = 8
+
+
+def _sda_py(a, g, h, tol, max_iter, conv):
+    """The structure-preserving doubling iteration of ``engine.steady_prior_batch`` on a
+    stack of B systems laid out batch-last: ``a``, ``g``, ``h`` (n, n, B), updated in
+    place (``h`` ends as the steady prior covariance). Same formulas and association
+    order as the numpy loop (``w = I + g h``, ``[wa, wg] = w⁻¹ [a, g]`` by LU with
+    partial pivoting, ``h += (a' h) wa``, ``g += (a wg) a'``, ``a = a wa``, symmetrised;
+    all systems iterate until all have converged); the systems are the inner loop (rows
+    of length B), so the products vectorise across them. Writes ``conv`` (B,) and
+    returns the number of iterations."""
+    n = _SDA_N  # a compile-time constant: the k-loops unroll, the b-loops vectorise
+    B = a.shape[2]
+    w = np.empty((n, n, B))
+    x = np.empty((n, 2 * n, B))  # [wa, wg]
+    t = np.empty((n, n, B))
+    u = np.empty((n, n, B))
+    at = np.empty((n, n, B))
+    dn = np.empty(B)
+    hh = np.empty(B)
+    it = 0
+    while it < max_iter:
+        it += 1
+        for i in range(n):
+            for j in range(n):
+                at[i, j] = a[j, i]
+        # w = I + g h; rhs [a, g]
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += g[i, k, b] * h[k, j, b]
+                    w[i, j, b] = v
+                x[i, j] = a[i, j]
+                x[i, n + j] = g[i, j]
+            r = w[i, i]
+            for b in range(B):
+                r[b] += 1.0
+        # LU with partial pivoting per system (rows of w and x swapped together)
+        for b in range(B):
+            for c in range(n):
+                piv = c
+                big = abs(w[c, c, b])
+                for r_ in range(c + 1, n):
+                    v = abs(w[r_, c, b])
+                    if v > big:
+                        big = v
+                        piv = r_
+                if piv != c:
+                    for j in range(n):
+                        v = w[c, j, b]
+                        w[c, j, b] = w[piv, j, b]
+                        w[piv, j, b] = v
+                    for j in range(2 * n):
+                        v = x[c, j, b]
+                        x[c, j, b] = x[piv, j, b]
+                        x[piv, j, b] = v
+                inv = 1.0 / w[c, c, b]
+                for r_ in range(c + 1, n):
+                    f = w[r_, c, b] * inv
+                    w[r_, c, b] = f
+                    for j in range(c + 1, n):
+                        w[r_, j, b] -= f * w[c, j, b]
+        # forward (unit lower) and back substitution, vectorised over the systems
+        for i in range(n):
+            for q_ in range(i):
+                p = w[i, q_]
+                for j in range(2 * n):
+                    r = x[i, j]
+                    s = x[q_, j]
+                    for b in range(B):
+                        r[b] -= p[b] * s[b]
+        for i in range(n - 1, -1, -1):
+            for q_ in range(i + 1, n):
+                p = w[i, q_]
+                for j in range(2 * n):
+                    r = x[i, j]
+                    s = x[q_, j]
+                    for b in range(B):
+                        r[b] -= p[b] * s[b]
+            p = w[i, i]
+            for j in range(2 * n):
+                r = x[i, j]
+                for b in range(B):
+                    r[b] /= p[b]
+        # t = a' h; u = h + t wa
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += at[i, k, b] * h[k, j, b]
+                    t[i, j, b] = v
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += t[i, k, b] * x[k, j, b]
+                    u[i, j, b] = h[i, j, b] + v
+        # t = a wg; w = g + t a'
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += a[i, k, b] * x[k, _SDA_N + j, b]
+                    t[i, j, b] = v
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += t[i, k, b] * at[k, j, b]
+                    w[i, j, b] = g[i, j, b] + v
+        # a = a wa (into t)
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += a[i, k, b] * x[k, j, b]
+                    t[i, j, b] = v
+        dn[:] = 0.0
+        hh[:] = 0.0
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.5 * (u[i, j, b] + u[j, i, b])
+                    d = v - h[i, j, b]
+                    dn[b] += d * d
+                    hh[b] += v * v
+                    x[i, j, b] = v  # new h (x is free now)
+                    x[i, n + j, b] = 0.5 * (w[i, j, b] + w[j, i, b])  # new g
+        for i in range(n):
+            for j in range(n):
+                h[i, j] = x[i, j]
+                g[i, j] = x[i, n + j]
+                a[i, j] = t[i, j]
+        done = True
+        for b in range(B):
+            conv[b] = np.sqrt(dn[b]) <= tol * np.sqrt(hh[b])
+            done = done and conv[b]
+        if done:
+            break
+    return it
+
+
 @functools.cache
 def _compiled(name: str) -> Callable[..., Any]:
     numba = _numba()
     if numba is None:
         raise RuntimeError("numba is not available (ROADBENCH_NUMBA=0 or not installed)")
     py = {"modal_pass": _modal_pass_py, "horner_pair": _horner_pair_py,
-          "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py}[name]
+          "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py,
+          "sda": _sda_py}[name]
     # fastmath (reassociation) for the vectorised loops; the MVE loop keeps IEEE
-    # semantics, so its positive-definiteness check also sees a NaN
-    return numba.njit(cache=True, fastmath=name != "mve_loop", nogil=True)(py)
+    # semantics, so its positive-definiteness check also sees a NaN, and so does the
+    # SDA (the steady covariance stays as close as possible to the numpy iteration's)
+    return numba.njit(cache=True, fastmath=name not in ("mve_loop", "sda"), nogil=True)(py)
 
 
 def modal_pass(
@@ -449,14 +629,15 @@ def modal_pass(
     x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray, ci: np.ndarray, dout: np.ndarray,
     meas: np.ndarray, weights: np.ndarray, store: bool,
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Compiled modal pass (see ``_modal_pass_py``): J1 (B,) and, with ``store``, the
-    outputs (N, Q, B)."""
+    """Compiled modal pass (see ``_modal_pass_py``; here ``ur``, ``ui`` (S, m, B) and
+    ``dout`` (Q, m, B)): J1 (B,) and, with ``store``, the outputs (N, Q, B)."""
     n = y.shape[0]
     Q, B = cr.shape[1], cr.shape[2]
     out = np.empty((n, Q, B)) if store else np.empty((1, Q, B))
     c = np.ascontiguousarray
     j1 = _compiled("modal_pass")(
-        c(y), c(lr), c(li), c(ur), c(ui), c(x0r), c(x0i), c(cr), c(ci), c(dout), c(meas),
+        c(y), c(lr), c(li), c(np.transpose(ur, (1, 0, 2))), c(np.transpose(ui, (1, 0, 2))),
+        c(x0r), c(x0i), c(cr), c(ci), c(np.transpose(dout, (1, 0, 2))), c(meas),
         c(weights), out, bool(store),
     )
     return j1, (out if store else None)
@@ -477,7 +658,8 @@ def wheelbase_energy(
     """Compiled energy (B,) of the filtered wheelbase difference (see
     ``_wheelbase_energy_py``); ``road`` (B, N, 2) in m, result in m²."""
     out = np.empty(road.shape[0])
-    _compiled("wheelbase_energy")(road, int(i0), float(frac), int(n_ov),
+    lay = np.ascontiguousarray(np.transpose(road, (1, 2, 0)), dtype=float)  # (N, 2, B)
+    _compiled("wheelbase_energy")(lay, int(i0), float(frac), int(n_ov),
                                   np.ascontiguousarray(sos, dtype=float),
                                   np.ascontiguousarray(zi, dtype=float), out)
     return out
@@ -501,3 +683,16 @@ def mve_loop(
     if bad >= 0:
         raise ValueError("R~ = C P C' + R is not positive definite; R must be positive definite")
     return x_hat, d_hat
+
+
+def sda(
+    a: np.ndarray, g: np.ndarray, h: np.ndarray, tol: float, max_iter: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Compiled SDA (see ``_sda_py``) from stacks ``a``, ``g``, ``h`` (B, n, n), n = 8:
+    the steady prior covariance (B, n, n) and ``converged`` (B,) bool."""
+    if a.shape[1:] != (_SDA_N, _SDA_N):
+        raise ValueError(f"the SDA kernel is for n = {_SDA_N} states, got {a.shape[1:]}")
+    lay = [np.ascontiguousarray(np.transpose(v, (1, 2, 0)), dtype=float) for v in (a, g, h)]
+    conv = np.zeros(a.shape[0], dtype=np.bool_)
+    _compiled("sda")(lay[0], lay[1], lay[2], float(tol), int(max_iter), conv)
+    return np.ascontiguousarray(np.transpose(lay[2], (2, 0, 1))), conv

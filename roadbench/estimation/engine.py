@@ -200,7 +200,7 @@ def _sym(x: np.ndarray) -> np.ndarray:
 
 def steady_prior_batch(
     A: np.ndarray, G: np.ndarray, C: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
-    tol: float = 1e-14, max_iter: int = 60,
+    tol: float = 1e-14, max_iter: int = 60, compiled: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Steady prior covariance ``P^x_{k|k-1}`` (B, n, n) of the MVE for stacked systems.
 
@@ -211,6 +211,8 @@ def steady_prior_batch(
     structure-preserving doubling algorithm (Chu, Fan, Lin 2005), whose ``k``-th iterate
     equals the Riccati recursion from zero after ``2^k`` steps. Returns ``(P, converged)``
     with ``converged`` (B,) bool: relative change of the iterate below ``tol``.
+    ``compiled`` (default: numba available) runs the iteration as the kernel
+    ``_kernels.sda`` (same formulas and order; equal to round-off, tests).
     """
     n = A.shape[-1]
     rinv = np.linalg.inv(R)
@@ -222,6 +224,10 @@ def steady_prior_batch(
     pir = rinv - rih @ info_inv @ _t(rih)
     gs = _sym(_t(C) @ pir @ C)
     a, g, h = _t(abar), gs, qbar
+    if compiled is None:
+        compiled = _kernels.numba_enabled() and n == _kernels._SDA_N
+    if compiled:  # the same iteration, batch-last and vectorised over the systems
+        return _kernels.sda(a, g, h, tol, max_iter)
     eye = np.eye(n)
     converged = np.zeros(A.shape[0], dtype=bool)
     for _ in range(int(max_iter)):
