@@ -38,16 +38,20 @@ def numba_enabled() -> bool:
     return _numba() is not None
 
 
-def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store):
+def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store,
+                   skip):
     """One pass over the window for S modes x B candidates (time outer, candidates inner).
 
     ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (m, S, B) modal drive
     of ``y``; ``x0r``, ``x0i`` (S, B) modal start; ``cr``, ``ci`` (S, Q, B) output
     coefficients (Re(c xi)); ``dout`` (m, Q, B) direct term; ``meas`` (N, q2) target with
-    ``weights`` (q2,). Writes the outputs (N, Q, B) into ``out`` if ``store``; returns
+    ``weights`` (q2,). Writes the outputs from column ``skip`` on (N, Q - skip, B) into
+    ``out`` if ``store``; returns
     J1 (B,) of the first q2 outputs. The per-sample loops run over flattened (S B) and
-    (Q B) rows wherever the sums allow it (few long loops, not many of length B); the
-    order of every sum is the plain one (direct term over j, then the modes over s).
+    (Q B) rows wherever the sums allow it (few long loops, not many of length B), three
+    channels or two modes per sweep with the partial sum in a register; the terms are
+    added in the plain order (direct term over j, then the modes over s; the state's
+    product, then its drive over j), fastmath may still contract or reorder them.
     """
     n, m = y.shape
     S, B = lr.shape
@@ -66,23 +70,42 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
     nr = np.empty(SB)
     ni = np.empty(SB)
     j1 = np.zeros(B)
+    m3 = m - m % 3
+    S2 = S - S % 2
     for k in range(n):
         for i in range(QB):
             acc[i] = 0.0
-        for j in range(m):
+        for j in range(0, m3, 3):
+            y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
+            for i in range(QB):
+                acc[i] = ((acc[i] + df[j, i] * y0) + df[j + 1, i] * y1) + df[j + 2, i] * y2
+        for j in range(m3, m):
             yj = y[k, j]
             for i in range(QB):
                 acc[i] += df[j, i] * yj
-        for s in range(S):
-            o = s * B
-            for q in range(Q):
-                a0 = q * B
+        for q in range(Q):
+            a0 = q * B
+            for s in range(0, S2, 2):
+                o0 = s * B
+                o1 = o0 + B
+                for b in range(B):
+                    acc[a0 + b] = ((acc[a0 + b] + (cr[s, q, b] * xr[o0 + b]
+                                                   - ci[s, q, b] * xi[o0 + b]))
+                                   + (cr[s + 1, q, b] * xr[o1 + b]
+                                      - ci[s + 1, q, b] * xi[o1 + b]))
+            for s in range(S2, S):
+                o = s * B
                 for b in range(B):
                     acc[a0 + b] += cr[s, q, b] * xr[o + b] - ci[s, q, b] * xi[o + b]
         for i in range(SB):
             nr[i] = lrf[i] * xr[i] - lif[i] * xi[i]
             ni[i] = lrf[i] * xi[i] + lif[i] * xr[i]
-        for j in range(m):
+        for j in range(0, m3, 3):
+            y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
+            for i in range(SB):
+                nr[i] = ((nr[i] + urf[j, i] * y0) + urf[j + 1, i] * y1) + urf[j + 2, i] * y2
+                ni[i] = ((ni[i] + uif[j, i] * y0) + uif[j + 1, i] * y1) + uif[j + 2, i] * y2
+        for j in range(m3, m):
             yj = y[k, j]
             for i in range(SB):
                 nr[i] += urf[j, i] * yj
@@ -98,29 +121,68 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
                 e = acc[a0 + b] - mk
                 j1[b] += wq * e * e
         if store:
-            ok = out[k].reshape(QB)
-            for i in range(QB):
-                ok[i] = acc[i]
+            ok = out[k].reshape(QB - skip * B)
+            for i in range(skip * B, QB):
+                ok[i - skip * B] = acc[i]
     return j1
 
 
 def _horner_pair_py(y, lr, li):
     """z-transforms of the rows of ``y`` (n, m) at poles ``lam = lr + i li`` (A,):
     ``Y = sum_k lam^k y_k`` and ``Yrev = sum_k lam^(n-1-k) y_k``, as real and imaginary
-    parts (m, A) each, by Horner's scheme (backward and forward)."""
+    parts (m, A) each, by Horner's scheme (backward and forward). Four time steps per
+    sweep over the poles, the accumulators in registers (the same operations in the
+    same order as one step per sweep)."""
     n, m = y.shape
     na = lr.size
     fr = np.zeros((m, na))
     fi = np.zeros((m, na))
     rr = np.zeros((m, na))
     ri = np.zeros((m, na))
-    for k in range(n):
-        kb = n - 1 - k
-        for j in range(m):
-            yf = y[k, j]
-            yb = y[kb, j]
+    n4 = n - n % 4
+    for j in range(m):
+        for k in range(0, n4, 4):
+            # forward: Yrev <- Yrev * lam + y_k ; backward: Y <- Y * lam + y_(n-1-k)
+            f0, f1, f2, f3 = y[k, j], y[k + 1, j], y[k + 2, j], y[k + 3, j]
+            kb = n - 1 - k
+            b0, b1, b2, b3 = y[kb, j], y[kb - 1, j], y[kb - 2, j], y[kb - 3, j]
             for a in range(na):
-                # forward: Yrev <- Yrev * lam + y_k ; backward: Y <- Y * lam + y_(n-1-k)
+                L = lr[a]
+                Im = li[a]
+                r = rr[j, a]
+                i = ri[j, a]
+                t = r * L - i * Im + f0
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f1
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f2
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f3
+                i = r * Im + i * L
+                rr[j, a] = t
+                ri[j, a] = i
+                r = fr[j, a]
+                i = fi[j, a]
+                t = r * L - i * Im + b0
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b1
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b2
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b3
+                i = r * Im + i * L
+                fr[j, a] = t
+                fi[j, a] = i
+        for k in range(n4, n):
+            yf = y[k, j]
+            yb = y[n - 1 - k, j]
+            for a in range(na):
                 t = rr[j, a] * lr[a] - ri[j, a] * li[a] + yf
                 ri[j, a] = rr[j, a] * li[a] + ri[j, a] * lr[a]
                 rr[j, a] = t
@@ -627,18 +689,19 @@ def _compiled(name: str) -> Callable[..., Any]:
 def modal_pass(
     y: np.ndarray, lr: np.ndarray, li: np.ndarray, ur: np.ndarray, ui: np.ndarray,
     x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray, ci: np.ndarray, dout: np.ndarray,
-    meas: np.ndarray, weights: np.ndarray, store: bool,
+    meas: np.ndarray, weights: np.ndarray, store: bool, skip: int = 0,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Compiled modal pass (see ``_modal_pass_py``; here ``ur``, ``ui`` (S, m, B) and
-    ``dout`` (Q, m, B)): J1 (B,) and, with ``store``, the outputs (N, Q, B)."""
+    ``dout`` (Q, m, B)): J1 (B,) and, with ``store``, the outputs from column ``skip``
+    on (N, Q - skip, B)."""
     n = y.shape[0]
     Q, B = cr.shape[1], cr.shape[2]
-    out = np.empty((n, Q, B)) if store else np.empty((1, Q, B))
+    out = np.empty((n if store else 1, Q - int(skip), B))
     c = np.ascontiguousarray
     j1 = _compiled("modal_pass")(
         c(y), c(lr), c(li), c(np.transpose(ur, (1, 0, 2))), c(np.transpose(ui, (1, 0, 2))),
         c(x0r), c(x0i), c(cr), c(ci), c(np.transpose(dout, (1, 0, 2))), c(meas),
-        c(weights), out, bool(store),
+        c(weights), out, bool(store), int(skip),
     )
     return j1, (out if store else None)
 
@@ -658,7 +721,8 @@ def wheelbase_energy(
     """Compiled energy (B,) of the filtered wheelbase difference (see
     ``_wheelbase_energy_py``); ``road`` (B, N, 2) in m, result in m²."""
     out = np.empty(road.shape[0])
-    lay = np.ascontiguousarray(np.transpose(road, (1, 2, 0)), dtype=float)  # (N, 2, B)
+    # (N, 2, B); no copy when road is a view of modal_pass's candidates-last outputs
+    lay = np.ascontiguousarray(np.transpose(road, (1, 2, 0)), dtype=float)
     _compiled("wheelbase_energy")(lay, int(i0), float(frac), int(n_ov),
                                   np.ascontiguousarray(sos, dtype=float),
                                   np.ascontiguousarray(zi, dtype=float), out)

@@ -385,13 +385,17 @@ class SteadyMVE:
         return _Steady(C, H, F, Bf, out, dout, pi, ok)
 
     def run(
-        self, params: np.ndarray, road: bool, keep: bool, force: bool = True
+        self, params: np.ndarray, road: bool, keep: bool, force: bool = True,
+        road_only: bool = False,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """J1 (B,); with ``road`` also the outputs (B, N, q + 2 [+ 2]): set II, the road
         input under both wheels (m) and, with ``force``, the tyre forces kt_i (d_i - x_wi)
-        (N); with ``keep`` also ``z0*`` (B, 8)."""
+        (N); with ``keep`` also ``z0*`` (B, 8). ``road_only`` leaves set II out of the
+        outputs (B, N, 2 [+ 2]), which then need not be stored (J1 is summed anyway)."""
         st = self.steady(params, road=road, force=force)
-        n_out = len(self.objective_channels) + (2 + 2 * force if road else 0)
+        q2 = len(self.objective_channels)
+        skip = q2 if road and road_only else 0  # output columns not returned
+        n_out = q2 + (2 + 2 * force if road else 0) - skip
         B = params.shape[0]
         n_s = self._y.shape[0]
         j1 = np.full(B, np.inf)
@@ -411,10 +415,10 @@ class SteadyMVE:
             if road:
                 if outs is None:
                     outs = np.full((B, n_s, n_out), np.nan)
-                outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])
+                outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])[:, skip:]
         idx = np.flatnonzero(modal)
         if idx.size:
-            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road)
+            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road, skip=skip)
             j1[idx] = j1_m
             if road:
                 if idx.size == B:
@@ -446,10 +450,12 @@ class SteadyMVE:
         return (self._ystart_T @ powers.view(float)).view(complex).T
 
     def modal(
-        self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True
+        self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True,
+        skip: int = 0,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """The modal fast path for candidates ``idx`` (all with a stable, diagonalisable F):
-        J1 (b,), the outputs (b, N, q) if ``store`` (else None) and ``z0*`` (b, 8).
+        J1 (b,), the outputs (b, N, q - skip) if ``store`` (else None; the first ``skip``
+        output columns left out) and ``z0*`` (b, 8).
 
         The pass over the window is compiled (``roadbench.estimation._kernels``) when
         numba is available, else numpy (a strided scan and real matrix products); the two
@@ -485,11 +491,13 @@ class SteadyMVE:
         # W = U' (Omega o Gm) U, b = U' beta, z0* = (P0^-1 + W)^-1 (P0^-1 x0 + b).
         lil = lam[:, :, None] * lam[:, None, :]
         ubzy = np.einsum("bjm,bim->bij", ub, zy)  # (UBf)_j . Y(lam_i)
-        X = (lam[:, :, None] * ubzy - (lam**n1)[:, :, None] * xiN[:, None, :]) / (1.0 - lil)
+        lam_n = lam**n1
+        one_lil = 1.0 - lil
+        X = (lam[:, :, None] * ubzy - lam_n[:, :, None] * xiN[:, None, :]) / one_lil
         cpi = _t(cm) @ st.Pi[idx]  # (b, 8, m)
         omega = cpi @ cm  # (b, 8, 8)
         beta = np.einsum("bim,bim->bi", cpi, zy) - np.einsum("bij,bij->bi", omega, X)
-        gm = (1.0 - lil**n1) / (1.0 - lil)
+        gm = (1.0 - lam_n[:, :, None] * lam_n[:, None, :]) / one_lil  # (lam_i lam_j)^n1
         W = (_t(U) @ (omega * gm) @ U).real
         bvec = np.einsum("bji,bj->bi", U, beta).real
         rhs = (self._p0inv @ self.x0)[None, :] + bvec
@@ -502,18 +510,20 @@ class SteadyMVE:
         bounds = np.searchsorted(ab, np.arange(nb + 1))
         if compiled:
             j1, pred = self._pass_compiled(la, ubA, xi0[ab, ai], coef, st.Dout[idx], ab,
-                                           bounds, store)
+                                           bounds, store, skip)
         else:
             j1, pred = self._pass_numpy(la, ubA, xi0[ab, ai], coef, st.Dout[idx], bounds)
-            pred = pred if store else None
+            pred = pred[:, :, skip:] if store else None
         return j1, pred, z0
 
     def _pass_compiled(
         self, la: np.ndarray, ubA: np.ndarray, x0A: np.ndarray, coef: np.ndarray,
-        dout: np.ndarray, ab: np.ndarray, bounds: np.ndarray, store: bool,
+        dout: np.ndarray, ab: np.ndarray, bounds: np.ndarray, store: bool, skip: int = 0,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """The pass by the compiled kernel: modes laid out in slots (S, b), zero-padded
-        where a candidate has fewer active modes (padding contributes exactly 0)."""
+        where a candidate has fewer active modes (padding contributes exactly 0). The
+        stored outputs (from column ``skip`` on) are a (b, N, q - skip) view of the
+        kernel's candidates-last array (N, q - skip, b)."""
         nb = bounds.size - 1
         slot = np.arange(la.size) - bounds[ab]
         S = int(np.max(np.diff(bounds)))
@@ -528,7 +538,7 @@ class SteadyMVE:
         cr[slot, :, ab], ci[slot, :, ab] = coef.real, coef.imag
         j1, out = _kernels.modal_pass(
             self._y, lr, li, ur, ui, x0r, x0i, cr, ci, np.transpose(dout, (1, 2, 0)),
-            self.measured, self.weights, store,
+            self.measured, self.weights, store, skip,
         )
         return j1, (None if out is None else out.transpose(2, 0, 1))
 

@@ -308,11 +308,11 @@ class MVEObjective:
         mismatch, 0 unless weighted), ``wheelbase`` (0 unless weighted)."""
         params = self.parameters(X)
         road = bool(self.wheelbase_weight)
-        j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance)
-        if road:
-            q = len(self.objective_channels)
-            force = outs[:, :, q + 2:q + 4] if self._wb_compliance else None
-            wb = self._wheelbase_term(params, outs[:, :, q:q + 2], force)
+        j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance,
+                                      road_only=True)
+        if road:  # outs: road input (and tyre forces) only
+            force = outs[:, :, 2:4] if self._wb_compliance else None
+            wb = self._wheelbase_term(params, outs[:, :, 0:2], force)
         else:
             wb = np.zeros_like(j1)
         return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
