@@ -73,9 +73,14 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
     m3 = m - m % 3
     S2 = S - S % 2
     for k in range(n):
-        for i in range(QB):
-            acc[i] = 0.0
-        for j in range(0, m3, 3):
+        if m3:
+            y0, y1, y2 = y[k, 0], y[k, 1], y[k, 2]
+            for i in range(QB):
+                acc[i] = ((0.0 + df[0, i] * y0) + df[1, i] * y1) + df[2, i] * y2
+        else:
+            for i in range(QB):
+                acc[i] = 0.0
+        for j in range(3, m3, 3):
             y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
             for i in range(QB):
                 acc[i] = ((acc[i] + df[j, i] * y0) + df[j + 1, i] * y1) + df[j + 2, i] * y2
@@ -97,10 +102,18 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
                 o = s * B
                 for b in range(B):
                     acc[a0 + b] += cr[s, q, b] * xr[o + b] - ci[s, q, b] * xi[o + b]
-        for i in range(SB):
-            nr[i] = lrf[i] * xr[i] - lif[i] * xi[i]
-            ni[i] = lrf[i] * xi[i] + lif[i] * xr[i]
-        for j in range(0, m3, 3):
+        if m3:
+            y0, y1, y2 = y[k, 0], y[k, 1], y[k, 2]
+            for i in range(SB):
+                nr[i] = (((lrf[i] * xr[i] - lif[i] * xi[i]) + urf[0, i] * y0)
+                         + urf[1, i] * y1) + urf[2, i] * y2
+                ni[i] = (((lrf[i] * xi[i] + lif[i] * xr[i]) + uif[0, i] * y0)
+                         + uif[1, i] * y1) + uif[2, i] * y2
+        else:
+            for i in range(SB):
+                nr[i] = lrf[i] * xr[i] - lif[i] * xi[i]
+                ni[i] = lrf[i] * xi[i] + lif[i] * xr[i]
+        for j in range(3, m3, 3):
             y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
             for i in range(SB):
                 nr[i] = ((nr[i] + urf[j, i] * y0) + urf[j + 1, i] * y1) + urf[j + 2, i] * y2
