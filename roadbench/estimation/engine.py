@@ -497,7 +497,11 @@ class SteadyMVE:
         cpi = _t(cm) @ st.Pi[idx]  # (b, 8, m)
         omega = cpi @ cm  # (b, 8, 8)
         beta = np.einsum("bim,bim->bi", cpi, zy) - np.einsum("bij,bij->bi", omega, X)
-        gm = (1.0 - lam_n[:, :, None] * lam_n[:, None, :]) / one_lil  # (lam_i lam_j)^n1
+        # (lam_i lam_j)^n1: compiled path from lam^n1 (the complex power of the (b, 8, 8)
+        # products is the dearer op; the two differ by ~1e-16 relative); the numpy path
+        # keeps its arithmetic
+        lil_n = lam_n[:, :, None] * lam_n[:, None, :] if compiled else lil**n1
+        gm = (1.0 - lil_n) / one_lil
         W = (_t(U) @ (omega * gm) @ U).real
         bvec = np.einsum("bji,bj->bi", U, beta).real
         rhs = (self._p0inv @ self.x0)[None, :] + bvec
