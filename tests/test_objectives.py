@@ -402,6 +402,27 @@ def test_compiled_sda_equals_the_numpy_iteration(noisy):
     assert np.max(np.abs(few - few_ref)) < 1e-12 * np.max(np.abs(few_ref))
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_engine_road_only_outputs_are_the_road_columns(noisy, monkeypatch, compiled):
+    """``SteadyMVE.run(road_only=True)`` (what J1W's wheelbase term reads, set II not
+    stored) returns exactly the road and tyre-force columns of the full outputs, with
+    the same J1, on the compiled and the numpy path."""
+    if compiled and not _kernels.numba_enabled():
+        pytest.skip("numba not available")
+    if not compiled:
+        monkeypatch.setattr(_kernels, "numba_enabled", lambda: False)
+    task, truth = noisy
+    obj = MVEObjective(task, "J1W")
+    rng = np.random.default_rng(3)
+    params = obj.parameters(obj.lower + rng.random((5, len(obj.names))) * (obj.upper - obj.lower))
+    q2 = len(obj.objective_channels)
+    for force in (False, True):
+        j1, full, _ = obj.engine.run(params, road=True, keep=False, force=force)
+        j1_r, road, _ = obj.engine.run(params, road=True, keep=False, force=force, road_only=True)
+        np.testing.assert_array_equal(j1_r, j1)
+        np.testing.assert_array_equal(road, full[:, :, q2:])
+
+
 @needs_numba
 def test_compiled_start_transforms_equal_direct_sums():
     """``horner_pair`` vs explicit power sums ``sum_k lam^k y_k`` and
