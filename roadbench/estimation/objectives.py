@@ -275,6 +275,7 @@ class MVEObjective:
             fc = float(wheelbase_cutoff) * float(task.nominal.natural_frequencies(damped=True)[-1])
             if fc < 0.5 / task.dt:
                 self._wb_sos = scipy.signal.butter(4, fc, fs=1.0 / task.dt, output="sos")
+                self._wb_zi = scipy.signal.sosfilt_zi(self._wb_sos)
         if self.wheelbase_weight:
             x_nom = np.array([getattr(task.nominal, p) for p in self.names])
             _, outs, _ = self.engine.run(self.parameters(x_nom), road=True, keep=False)
@@ -358,7 +359,6 @@ class MVEObjective:
         difference ``g`` of the tyre forces is formed too and the pavement compliance
         ``c`` minimising ``|e + c g|²`` is profiled out in closed form.
         """
-        import scipy.signal
         i0 = int(np.floor(tau))
         frac = tau - i0
         n_ov = road.shape[1] - i0 - 1
@@ -366,8 +366,7 @@ class MVEObjective:
             return np.zeros(road.shape[0])
         k = 2 if self._wb_compliance else 1
         if k == 1 and self._wb_sos is not None and _kernels.numba_enabled():
-            sos = self._wb_sos
-            ee = _kernels.wheelbase_energy(road, i0, frac, n_ov, sos, scipy.signal.sosfilt_zi(sos))
+            ee = _kernels.wheelbase_energy(road, i0, frac, n_ov, self._wb_sos, self._wb_zi)
             return ee / self._road_norm
         front = road[:, :n_ov, 0]
         rear = road[:, i0:i0 + n_ov, 1]
@@ -382,7 +381,8 @@ class MVEObjective:
             np.subtract(force[:, :n_ov, 0], rear_f, out=diff[:, 1])
         diff -= diff.mean(axis=2, keepdims=True)
         if self._wb_sos is not None:
-            zi = scipy.signal.sosfilt_zi(self._wb_sos)[:, None, None, :] * diff[None, :, :, :1]
+            import scipy.signal
+            zi = self._wb_zi[:, None, None, :] * diff[None, :, :, :1]
             diff = scipy.signal.sosfilt(self._wb_sos, diff, axis=2, zi=zi)[0]
         e = diff[:, 0]
         ee = np.einsum("bn,bn->b", e, e)
