@@ -74,7 +74,7 @@ def _population(obj: MVEObjective) -> np.ndarray:
     return obj.lower + rng.random((POPULATION, len(obj.names))) * (obj.upper - obj.lower)
 
 
-@pytest.mark.parametrize("kind", ["J2", "J1W"])
+@pytest.mark.parametrize("kind", ["J1", "J2", "J1W"])
 def test_loop_objective(benchmark, task, kind):
     obj = MVEObjective(task, kind)
     x = _population(obj)[0]
@@ -84,7 +84,7 @@ def test_loop_objective(benchmark, task, kind):
     benchmark.extra_info["evaluations_per_s"] = 1.0 / benchmark.stats.stats.min
 
 
-@pytest.mark.parametrize("kind", ["J2", "J1W"])
+@pytest.mark.parametrize("kind", ["J1", "J2", "J1W"])
 def test_numpy_objective_population(benchmark, task, kind, monkeypatch):
     monkeypatch.setattr(_kernels, "numba_enabled", lambda: False)
     obj = MVEObjective(task, kind)
@@ -98,7 +98,7 @@ def test_numpy_objective_population(benchmark, task, kind, monkeypatch):
 
 
 @pytest.mark.skipif(not _kernels.numba_enabled(), reason="numba not available")
-@pytest.mark.parametrize("kind", ["J2", "J1W"])
+@pytest.mark.parametrize("kind", ["J1", "J2", "J1W"])
 def test_fast_objective_population(benchmark, task, kind):
     obj = MVEObjective(task, kind)
     X = _population(obj)
