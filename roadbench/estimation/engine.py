@@ -405,8 +405,15 @@ class SteadyMVE:
         lam = lam.astype(complex)
         V = V.astype(complex)
         good = st.ok & (np.max(np.abs(lam), axis=1) < 1.0)
+        # condition of the eigenvectors in the 1-norm, ||V||_1 ||V^-1||_1 (within a factor
+        # 8 of the 2-norm's; the inverse is the modal path's U anyway, no SVD needed)
         cond = np.full(B, np.inf)
-        cond[good] = np.linalg.cond(V[good])
+        U = np.full(V.shape, np.nan, dtype=complex)
+        if np.any(good):
+            Ug = np.linalg.inv(V[good])
+            U[good] = Ug
+            cond[good] = (np.max(np.sum(np.abs(V[good]), axis=1), axis=1)
+                          * np.max(np.sum(np.abs(Ug), axis=1), axis=1))
         modal = good & (cond < 1e8) & _pairs_adjacent(lam)
         for b in np.flatnonzero(good & ~modal):  # defective or nearly so: exact loop
             self.n_fallback += 1
@@ -418,7 +425,7 @@ class SteadyMVE:
                 outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])[:, skip:]
         idx = np.flatnonzero(modal)
         if idx.size:
-            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road, skip=skip)
+            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road, skip=skip, U=U)
             j1[idx] = j1_m
             if road:
                 if idx.size == B:
@@ -451,7 +458,7 @@ class SteadyMVE:
 
     def modal(
         self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True,
-        skip: int = 0,
+        skip: int = 0, U: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """The modal fast path for candidates ``idx`` (all with a stable, diagonalisable F):
         J1 (b,), the outputs (b, N, q - skip) if ``store`` (else None; the first ``skip``
@@ -463,7 +470,7 @@ class SteadyMVE:
         n1 = self._n1
         nb = idx.size
         lam, V = lam[idx], V[idx]
-        U = np.linalg.inv(V)
+        U = np.linalg.inv(V) if U is None else U[idx]  # U = V^-1 (given by run())
         ub = U @ st.Bf[idx]  # (b, 8, m): modal drive of y
         cm = st.C[idx] @ V  # (b, m, 8)
         om = st.Out[idx] @ V  # (b, q, 8)
