@@ -490,3 +490,42 @@ def test_compiled_mve_loop_equals_the_numpy_loop(noisy):
         got = mve.mve_filter(A, G, C, H, Q, R, y, task.x0_mean, task.x0_cov, compiled=True)
         for a, b in ((got.x_hat, ref.x_hat), (got.d_hat, ref.d_hat)):
             assert np.max(np.abs(a - b)) < 1e-10 * np.max(np.abs(b))
+
+
+@needs_numba
+@pytest.mark.parametrize("offset", [0.0, 1e3], ids=["zero-mean", "offset"])
+def test_fused_wheelbase_energy_in_the_modal_pass_equals_sosfilt(offset):
+    """The wheelbase energy formed inside ``modal_pass`` (road inputs never stored: a
+    ring buffer for the front, the mean removed afterwards by linearity) vs
+    ``scipy.signal.sosfilt`` on the stored difference, as ``wheelbase_energy`` computes
+    it. The pass is driven with one zero mode, so its outputs are the direct term
+    ``D' y_k``: outputs 1 and 2 (after one set-II output) are the two channels of ``y``,
+    the front and rear road input. Integer and fractional delays; with a DC offset 1000
+    times the fluctuation on the front input (mean / std of the difference 33-207; the
+    expansion about ``e_0``, not 0, keeps its cancellation small). Measured: 3e-14 (zero
+    mean), 1e-13 (offset) relative."""
+    rng = np.random.default_rng(9)
+    n, B = 900, 3
+    road = np.cumsum(rng.standard_normal((B, n, 2)), axis=1) * 1e-3
+    road[:, :, 0] += offset * 1e-3 * np.arange(1, B + 1)[:, None]
+    sos = scipy.signal.butter(4, 15.0, fs=2000.0, output="sos")
+    zi = scipy.signal.sosfilt_zi(sos)
+    for tau in (40.0, 40.37):
+        i0 = int(np.floor(tau))
+        frac = tau - i0
+        n_ov = n - i0 - 1
+        want = _kernels.wheelbase_energy(road, i0, frac, n_ov, sos, zi)
+        h = scipy.signal.sosfilt(sos, np.ones(n_ov), zi=zi)[0]
+        got = np.empty(B)
+        for b in range(B):  # one candidate per pass: y is shared by the candidates
+            y = road[b]  # (n, 2)
+            dout = np.zeros((3, 2, 1))  # (Q, m, B): output 0 (set II) 0, 1 = y0, 2 = y1
+            dout[1, 0, 0] = dout[2, 1, 0] = 1.0
+            z = np.zeros((1, 1))
+            j1, _, energy = _kernels.modal_pass(
+                y, z, z, np.zeros((1, 2, 1)), np.zeros((1, 2, 1)), z, z,
+                np.zeros((1, 3, 1)), np.zeros((1, 3, 1)), dout, np.zeros((n, 1)),
+                np.ones(1), False, 0, (i0, frac, sos, h))
+            assert j1[0] == 0.0  # set II is 0 and so is its target
+            got[b] = energy[0]
+        np.testing.assert_allclose(got, want, rtol=1e-12)

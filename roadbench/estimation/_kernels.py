@@ -39,7 +39,7 @@ def numba_enabled() -> bool:
 
 
 def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store,
-                   skip):
+                   skip, wb, i0, frac, sos, h, wout):
     """One pass over the window for S modes x B candidates (time outer, candidates inner).
 
     ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (m, S, B) modal drive
@@ -47,7 +47,14 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
     coefficients (Re(c xi)); ``dout`` (m, Q, B) direct term; ``meas`` (N, q2) target with
     ``weights`` (q2,). Writes the outputs from column ``skip`` on (N, Q - skip, B) into
     ``out`` if ``store``; returns
-    J1 (B,) of the first q2 outputs. The per-sample loops run over flattened (S B) and
+    J1 (B,) of the first q2 outputs. With ``wb`` it also writes into ``wout`` (B,) the
+    wheelbase energy of ``_wheelbase_energy_py`` from outputs ``q2`` (front road input)
+    and ``q2 + 1`` (rear), without storing them: ``e_k`` is formed as soon as the rear
+    sample ``k + i0 + 1`` exists (the front ones wait in a ring buffer), ``e_k - e_0`` is
+    filtered from rest, and the mean is removed afterwards by linearity: with ``h`` the
+    filter's response to ones from ``zi`` (its steady step state) and
+    ``mu' = mean(e) - e_0``, ``sum (g - mu' h)^2 = sum g^2 - 2 mu' sum g h + mu'^2 sum h^2``
+    (shifted by ``e_0``, the expansion does not cancel the way it would about 0). The per-sample loops run over flattened (S B) and
     (Q B) rows wherever the sums allow it (few long loops, not many of length B), three
     channels or two modes per sweep with the partial sum in a register; the terms are
     added in the plain order (direct term over j, then the modes over s; the state's
@@ -72,6 +79,22 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
     j1 = np.zeros(B)
     m3 = m - m % 3
     S2 = S - S % 2
+    # wheelbase state: ring of front inputs, previous rear input, filter sections, sums
+    n_ov = h.size
+    ring = i0 + 2
+    fbuf = np.zeros((ring if wb else 1, B))
+    prev = np.zeros(B)
+    e0 = np.zeros(B)
+    ns = sos.shape[0]
+    z0 = np.zeros((ns, B))
+    z1 = np.zeros((ns, B))
+    xw = np.empty(B)
+    gg = np.zeros(B)
+    gh = np.zeros(B)
+    se = np.zeros(B)
+    gw = 1.0 - frac
+    fq = q2 * B
+    rq = (q2 + 1) * B
     for k in range(n):
         if m3:
             y0, y1, y2 = y[k, 0], y[k, 1], y[k, 2]
@@ -137,6 +160,41 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
             ok = out[k].reshape(QB - skip * B)
             for i in range(skip * B, QB):
                 ok[i - skip * B] = acc[i]
+        if wb:
+            kk = k - i0 - 1  # the e index completed by this rear sample
+            if kk >= 0 and kk < n_ov:
+                slot = kk % ring
+                for b in range(B):
+                    xw[b] = fbuf[slot, b] - (gw * prev[b] + frac * acc[rq + b])
+                if kk == 0:
+                    for b in range(B):
+                        e0[b] = xw[b]
+                hk = h[kk]
+                for b in range(B):
+                    se[b] += xw[b]
+                    xw[b] -= e0[b]
+                for s in range(ns):
+                    s0, s1, s2, s4, s5 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+                    for b in range(B):
+                        xb = xw[b]
+                        yv = s0 * xb + z0[s, b]
+                        z0[s, b] = s1 * xb - s4 * yv + z1[s, b]
+                        z1[s, b] = s2 * xb - s5 * yv
+                        xw[b] = yv
+                for b in range(B):
+                    gg[b] += xw[b] * xw[b]
+                    gh[b] += xw[b] * hk
+            slot = k % ring
+            for b in range(B):
+                fbuf[slot, b] = acc[fq + b]
+                prev[b] = acc[rq + b]
+    if wb:
+        hh = 0.0
+        for kk in range(n_ov):
+            hh += h[kk] * h[kk]
+        for b in range(B):
+            mu = se[b] / n_ov - e0[b]
+            wout[b] = max(gg[b] - 2.0 * mu * gh[b] + mu * mu * hh, 0.0)
     return j1
 
 
@@ -703,20 +761,31 @@ def modal_pass(
     y: np.ndarray, lr: np.ndarray, li: np.ndarray, ur: np.ndarray, ui: np.ndarray,
     x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray, ci: np.ndarray, dout: np.ndarray,
     meas: np.ndarray, weights: np.ndarray, store: bool, skip: int = 0,
-) -> tuple[np.ndarray, np.ndarray | None]:
+    wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Compiled modal pass (see ``_modal_pass_py``; here ``ur``, ``ui`` (S, m, B) and
-    ``dout`` (Q, m, B)): J1 (B,) and, with ``store``, the outputs from column ``skip``
-    on (N, Q - skip, B)."""
+    ``dout`` (Q, m, B)): J1 (B,), with ``store`` the outputs from column ``skip`` on
+    (N, Q - skip, B), and with ``wheelbase = (i0, frac, sos, h)`` the unnormalised
+    wheelbase energy (B,) in m² of outputs q2, q2 + 1 (else None)."""
     n = y.shape[0]
     Q, B = cr.shape[1], cr.shape[2]
     out = np.empty((n if store else 1, Q - int(skip), B))
     c = np.ascontiguousarray
+    if wheelbase is None:
+        i0, frac, sos, h = 0, 0.0, np.zeros((1, 6)), np.zeros(1)
+    else:
+        i0, frac, sos, h = wheelbase
+        if h.size < 2 or Q < meas.shape[1] + 2:
+            raise ValueError("the wheelbase energy needs 2 overlapping samples and the "
+                             "two road-input outputs")
+    wout = np.zeros(B)
     j1 = _compiled("modal_pass")(
         c(y), c(lr), c(li), c(np.transpose(ur, (1, 0, 2))), c(np.transpose(ui, (1, 0, 2))),
         c(x0r), c(x0i), c(cr), c(ci), c(np.transpose(dout, (1, 0, 2))), c(meas),
-        c(weights), out, bool(store), int(skip),
+        c(weights), out, bool(store), int(skip), wheelbase is not None, int(i0),
+        float(frac), c(sos, dtype=float), c(h, dtype=float), wout,
     )
-    return j1, (out if store else None)
+    return j1, (out if store else None), (None if wheelbase is None else wout)
 
 
 def horner_pair(y: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -392,6 +392,23 @@ class SteadyMVE:
         input under both wheels (m) and, with ``force``, the tyre forces kt_i (d_i - x_wi)
         (N); with ``keep`` also ``z0*`` (B, 8). ``road_only`` leaves set II out of the
         outputs (B, N, 2 [+ 2]), which then need not be stored (J1 is summed anyway)."""
+        return self._run(params, road, keep, force, road_only, None)[:3]
+
+    def run_wheelbase(
+        self, params: np.ndarray, wheelbase: tuple[int, float, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """J1 (B,) and the unnormalised wheelbase energy (B,) in m² of the road inputs
+        (compiled kernel, ``wheelbase = (i0, frac, sos, h)``, see
+        ``_kernels._modal_pass_py``), the road inputs not stored; the energy is NaN for
+        candidates the exact loop took, whose road inputs (B, N, 2) are returned instead
+        (None if there are none)."""
+        j1, outs, _, energy = self._run(params, True, False, False, True, wheelbase)
+        return j1, energy, outs
+
+    def _run(
+        self, params: np.ndarray, road: bool, keep: bool, force: bool, road_only: bool,
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
         st = self.steady(params, road=road, force=force)
         q2 = len(self.objective_channels)
         skip = q2 if road and road_only else 0  # output columns not returned
@@ -423,11 +440,15 @@ class SteadyMVE:
                 if outs is None:
                     outs = np.full((B, n_s, n_out), np.nan)
                 outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])[:, skip:]
+        energy = np.full(B, np.nan)
         idx = np.flatnonzero(modal)
         if idx.size:
-            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road, skip=skip, U=U)
+            j1_m, outs_m, z0_m, e_m = self.modal(st, lam, V, idx, store=road, skip=skip, U=U,
+                                                 wheelbase=wheelbase)
             j1[idx] = j1_m
-            if road:
+            if e_m is not None:
+                energy[idx] = e_m
+            if road and wheelbase is None:
                 if idx.size == B:
                     outs = outs_m
                 else:
@@ -436,9 +457,9 @@ class SteadyMVE:
                     outs[idx] = outs_m
             if keep:
                 z0[idx] = z0_m
-        if road and outs is None:
+        if road and outs is None and wheelbase is None:
             outs = np.full((B, n_s, n_out), np.nan)
-        return j1, outs, z0
+        return j1, outs, z0, energy
 
     def _start_transforms(self, la: np.ndarray) -> np.ndarray:
         """``[Y(la), Yrev(la)]`` (A, 2m) of the start window (numpy path): powers la^k
@@ -459,10 +480,12 @@ class SteadyMVE:
     def modal(
         self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True,
         skip: int = 0, U: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
         """The modal fast path for candidates ``idx`` (all with a stable, diagonalisable F):
         J1 (b,), the outputs (b, N, q - skip) if ``store`` (else None; the first ``skip``
-        output columns left out) and ``z0*`` (b, 8).
+        output columns left out), ``z0*`` (b, 8) and, with ``wheelbase`` (compiled path
+        only; nothing stored then), the wheelbase energy (b,) in m² (else None).
 
         The pass over the window is compiled (``roadbench.estimation._kernels``) when
         numba is available, else numpy (a strided scan and real matrix products); the two
@@ -519,18 +542,23 @@ class SteadyMVE:
         coef = weight[ab, ai][:, None] * om[ab, :, ai]  # (A, q)
         ubA = ub[ab, ai]  # (A, m)
         bounds = np.searchsorted(ab, np.arange(nb + 1))
+        energy = None
         if compiled:
-            j1, pred = self._pass_compiled(la, ubA, xi0[ab, ai], coef, st.Dout[idx], ab,
-                                           bounds, store, skip)
+            j1, pred, energy = self._pass_compiled(
+                la, ubA, xi0[ab, ai], coef, st.Dout[idx], ab, bounds,
+                store and wheelbase is None, skip, wheelbase)
         else:
+            if wheelbase is not None:
+                raise ValueError("the fused wheelbase energy needs the compiled kernels")
             j1, pred = self._pass_numpy(la, ubA, xi0[ab, ai], coef, st.Dout[idx], bounds)
             pred = pred[:, :, skip:] if store else None
-        return j1, pred, z0
+        return j1, pred, z0, energy
 
     def _pass_compiled(
         self, la: np.ndarray, ubA: np.ndarray, x0A: np.ndarray, coef: np.ndarray,
         dout: np.ndarray, ab: np.ndarray, bounds: np.ndarray, store: bool, skip: int = 0,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The pass by the compiled kernel: modes laid out in slots (S, b), zero-padded
         where a candidate has fewer active modes (padding contributes exactly 0). The
         stored outputs (from column ``skip`` on) are a (b, N, q - skip) view of the
@@ -547,11 +575,11 @@ class SteadyMVE:
         x0r[slot, ab], x0i[slot, ab] = x0A.real, x0A.imag
         cr, ci = np.zeros((S, q, nb)), np.zeros((S, q, nb))
         cr[slot, :, ab], ci[slot, :, ab] = coef.real, coef.imag
-        j1, out = _kernels.modal_pass(
+        j1, out, energy = _kernels.modal_pass(
             self._y, lr, li, ur, ui, x0r, x0i, cr, ci, np.transpose(dout, (1, 2, 0)),
-            self.measured, self.weights, store, skip,
+            self.measured, self.weights, store, skip, wheelbase,
         )
-        return j1, (None if out is None else out.transpose(2, 0, 1))
+        return j1, (None if out is None else out.transpose(2, 0, 1)), energy
 
     def _pass_numpy(
         self, la: np.ndarray, ubA: np.ndarray, x0A: np.ndarray, coef: np.ndarray,

@@ -271,6 +271,7 @@ class MVEObjective:
         self._road_norm = 1.0
         self._wb_compliance = bool(wheelbase_compliance)
         self._wb_sos = None
+        self._wb_fused: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
         if self.wheelbase_weight and wheelbase_cutoff:
             fc = float(wheelbase_cutoff) * float(task.nominal.natural_frequencies(damped=True)[-1])
             if fc < 0.5 / task.dt:
@@ -309,6 +310,14 @@ class MVEObjective:
         mismatch, 0 unless weighted), ``wheelbase`` (0 unless weighted)."""
         params = self.parameters(X)
         road = bool(self.wheelbase_weight)
+        spec = self._fused_wheelbase(params) if road else None
+        if spec is not None:  # W inside the compiled pass, the road inputs never stored
+            j1, energy, outs = self.engine.run_wheelbase(params, spec)
+            wb = energy / self._road_norm
+            miss = np.flatnonzero(np.isnan(energy))  # the exact loop's candidates
+            if miss.size:
+                wb[miss] = self._wheelbase_term(params[miss], outs[miss], None)
+            return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
         j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance,
                                       road_only=True)
         if road:  # outs: road input (and tyre forces) only
@@ -335,6 +344,31 @@ class MVEObjective:
         a, _ = state_space_batch(params)
         fhat = damped_frequencies_batch(a, self.frequencies.size)
         return np.sum(((self.frequencies - fhat) / self.frequencies) ** 2, axis=1)
+
+    def _fused_wheelbase(
+        self, params: np.ndarray
+    ) -> tuple[int, float, np.ndarray, np.ndarray] | None:
+        """``(i0, frac, sos, h)`` for the compiled pass's wheelbase energy, or None where
+        it does not apply (numpy path, compliance profiled out, no low-pass, a wheelbase
+        that differs between the candidates, fewer than 2 overlapping samples); ``h`` is
+        the low-pass's response to ones from its steady step state (~1)."""
+        if (self._wb_compliance or self._wb_sos is None or not _kernels.numba_enabled()):
+            return None
+        ia1, ia2 = PARAMETER_NAMES.index("a1"), PARAMETER_NAMES.index("a2")
+        tau = (params[:, ia1] + params[:, ia2]) / (self.task.speed * self.task.dt)
+        if not np.all(tau == tau[0]):
+            return None
+        tau = float(tau[0])
+        i0 = int(np.floor(tau))
+        n_ov = self.engine._y.shape[0] - i0 - 1
+        if n_ov < 2:
+            return None
+        cached = self._wb_fused.get(tau)
+        if cached is None:
+            import scipy.signal
+            h = scipy.signal.sosfilt(self._wb_sos, np.ones(n_ov), zi=self._wb_zi)[0]
+            cached = self._wb_fused[tau] = (i0, tau - i0, self._wb_sos, h)
+        return cached
 
     def _wheelbase_term(
         self, params: np.ndarray, road: np.ndarray, force: np.ndarray | None
