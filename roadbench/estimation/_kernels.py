@@ -54,11 +54,12 @@ def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out
     filtered from rest, and the mean is removed afterwards by linearity: with ``h`` the
     filter's response to ones from ``zi`` (its steady step state) and
     ``mu' = mean(e) - e_0``, ``sum (g - mu' h)^2 = sum g^2 - 2 mu' sum g h + mu'^2 sum h^2``
-    (shifted by ``e_0``, the expansion does not cancel the way it would about 0). The per-sample loops run over flattened (S B) and
-    (Q B) rows wherever the sums allow it (few long loops, not many of length B), three
-    channels or two modes per sweep with the partial sum in a register; the terms are
-    added in the plain order (direct term over j, then the modes over s; the state's
-    product, then its drive over j), fastmath may still contract or reorder them.
+    (shifted by ``e_0``, the expansion does not cancel the way it would about 0).
+    The per-sample loops run over flattened (S B) and (Q B) rows wherever the sums allow
+    it (few long loops, not many of length B), three channels or two modes per sweep
+    with the partial sum in a register; the terms are added in the plain order (direct
+    term over j, then the modes over s; the state's product, then its drive over j),
+    fastmath may still contract or reorder them.
     """
     n, m = y.shape
     S, B = lr.shape
