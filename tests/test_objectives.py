@@ -439,6 +439,58 @@ def test_compiled_start_transforms_equal_direct_sums():
         assert np.max(np.abs(got - ref)) < 1e-12 * np.max(np.abs(ref))
 
 
+def test_pairs_adjacent_equals_the_isclose_definition():
+    """``engine._pairs_adjacent`` (written out) vs its definition with ``np.roll`` and
+    ``np.isclose(rtol=1e-12, atol=0)``: conjugate pairs in LAPACK order, swapped pairs,
+    partners off by 1e-13 and 1e-11 relative, a pair split by a real eigenvalue, a
+    negative imaginary part first. Bit-identical flags."""
+    from roadbench.estimation.engine import _pairs_adjacent
+
+    def ref(lam):
+        neg = lam.imag < 0
+        prev = np.roll(lam, 1, axis=1)
+        ok = ~neg | (np.isclose(lam, np.conj(prev), rtol=1e-12, atol=0) & (prev.imag > 0))
+        ok[:, 0] &= ~neg[:, 0]
+        return ok.all(axis=1)
+
+    rng = np.random.default_rng(6)
+    z = 0.99 * np.exp(1j * rng.uniform(0.01, 3.0, (12, 4)))
+    lam = np.empty((12, 8), complex)
+    lam[:, 0::2], lam[:, 1::2] = z, np.conj(z)
+    lam[1, [0, 1]] = lam[1, [1, 0]]  # negative first
+    lam[2, 3] *= 1 + 1e-13
+    lam[3, 3] *= 1 + 1e-11
+    lam[4, 2:5] = [lam[4, 2], 0.5, lam[4, 3]]  # split by a real one
+    lam[5, 1] = lam[5, 0]  # partner with positive imaginary part
+    lam[6] = lam[6].real + 0j  # all real
+    got = _pairs_adjacent(lam)
+    np.testing.assert_array_equal(got, ref(lam))
+    assert got[0] and not got[1] and got[2] and not got[3] and not got[4] and got[6]
+
+
+@needs_numba
+def test_compiled_expm_equals_scipy():
+    """``_kernels.expm`` (Pade 13, scaling and squaring, batch-last) vs
+    ``scipy.linalg.expm``: the half-car's augmented ZOH matrices of 40 random vehicles
+    at dt = 0.5, 2 and 10 ms (1-norms 2.4 to 174, 0 to 5 squarings) through
+    ``discretize_batch``, and random 6 x 6 matrices of 1-norm 0.5, 3 and 8. Measured:
+    7.5e-15 (ZOH, largest at 10 ms), 2.2e-14 (random, norm 8) of the largest entry."""
+    rng = np.random.default_rng(5)
+    a, g = state_space_batch(_random_params(rng, 40))
+    for dt in (5e-4, 2e-3, 1e-2):
+        got = discretize_batch(a, g, dt, compiled=True)
+        want = discretize_batch(a, g, dt, compiled=False)
+        for x, ref in zip(got, want, strict=True):
+            err = np.max(np.abs(x - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
+            assert err.max() < 1e-13
+    for norm in (0.5, 3.0, 8.0):
+        x = rng.standard_normal((20, 6, 6))
+        x *= norm / np.max(np.sum(np.abs(x), axis=1), axis=1)[:, None, None]
+        ref = scipy.linalg.expm(x)
+        err = np.max(np.abs(_kernels.expm(x) - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
+        assert err.max() < 5e-13
+
+
 @needs_numba
 def test_compiled_wheelbase_energy_equals_sosfilt():
     """``wheelbase_energy`` vs ``scipy.signal.sosfilt`` with ``sosfilt_zi`` on the

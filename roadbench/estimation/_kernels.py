@@ -18,6 +18,7 @@ import numpy as np
 
 __all__ = [
     "numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda",
+    "expm",
 ]
 
 
@@ -744,6 +745,149 @@ def _sda_py(a, g, h, tol, max_iter, conv):
     return it
 
 
+#: Pade (13, 13) coefficients ``b_0 .. b_13`` and the 1-norm bound theta_13 below which
+#: the approximant needs no scaling (Higham 2005, "The scaling and squaring method for
+#: the matrix exponential revisited", table 2.3 and eq. 2.3).
+_PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                    1187353796428800.0, 129060195264000.0, 10559470521600.0,
+                    670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0,
+                    16380.0, 182.0, 1.0])
+_THETA13 = 5.371920351148152
+
+
+def _expm_py(x, out, c):
+    """``exp`` of each matrix of the stack ``x`` (n, n, B), batch-last, into ``out`` (same
+    layout): scaling and squaring with the (13, 13) Pade approximant (Higham 2005),
+    ``x / 2^s`` with the smallest ``s >= 0`` that brings its 1-norm to ``<= theta_13``
+    (per system; no lower degrees, no norm-estimate refinement of ``s`` as scipy's
+    Al-Mohy-Higham variant), ``(V - U) R = V + U`` by LU with partial pivoting per
+    system, then ``s`` squarings. ``c`` = ``_PADE13``. The products and substitutions
+    are rows over the systems (vectorised)."""
+    n = x.shape[0]
+    B = x.shape[2]
+
+    def mm(p, q, r):  # r = p q for every system
+        for i in range(n):
+            for j in range(n):
+                rr = r[i, j]
+                for b in range(B):
+                    rr[b] = 0.0
+                for k in range(n):
+                    pp = p[i, k]
+                    qq = q[k, j]
+                    for b in range(B):
+                        rr[b] += pp[b] * qq[b]
+
+    s = np.zeros(B, np.int64)
+    scale = np.ones(B)
+    smax = 0
+    for b in range(B):
+        nrm = 0.0
+        for j in range(n):
+            cs = 0.0
+            for i in range(n):
+                cs += abs(x[i, j, b])
+            nrm = max(nrm, cs)
+        if nrm > _THETA13:
+            sb = int(np.ceil(np.log2(nrm / _THETA13)))
+            s[b] = sb
+            scale[b] = 2.0 ** (-sb)
+            smax = max(smax, sb)
+    a1 = np.empty((n, n, B))
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                a1[i, j, b] = x[i, j, b] * scale[b]
+    a2 = np.empty((n, n, B))
+    a4 = np.empty((n, n, B))
+    a6 = np.empty((n, n, B))
+    mm(a1, a1, a2)
+    mm(a2, a2, a4)
+    mm(a4, a2, a6)
+    t = np.empty((n, n, B))
+    u = np.empty((n, n, B))
+    v = np.empty((n, n, B))
+    w = np.empty((n, n, B))
+    # U = a1 (a6 (b13 a6 + b11 a4 + b9 a2) + b7 a6 + b5 a4 + b3 a2 + b1 I),
+    # V = a6 (b12 a6 + b10 a4 + b8 a2) + b6 a6 + b4 a4 + b2 a2 + b0 I
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                t[i, j, b] = c[13] * a6[i, j, b] + c[11] * a4[i, j, b] + c[9] * a2[i, j, b]
+                w[i, j, b] = c[12] * a6[i, j, b] + c[10] * a4[i, j, b] + c[8] * a2[i, j, b]
+    mm(a6, t, u)
+    mm(a6, w, v)
+    for i in range(n):
+        for j in range(n):
+            d1 = c[1] if i == j else 0.0
+            d0 = c[0] if i == j else 0.0
+            for b in range(B):
+                u[i, j, b] += c[7] * a6[i, j, b] + c[5] * a4[i, j, b] + c[3] * a2[i, j, b] + d1
+                v[i, j, b] += c[6] * a6[i, j, b] + c[4] * a4[i, j, b] + c[2] * a2[i, j, b] + d0
+    mm(a1, u, t)  # t = U
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                w[i, j, b] = v[i, j, b] - t[i, j, b]
+                u[i, j, b] = v[i, j, b] + t[i, j, b]
+    # (V - U) R = V + U: LU with partial pivoting per system (w), R into u
+    for b in range(B):
+        for col in range(n):
+            piv = col
+            big = abs(w[col, col, b])
+            for r_ in range(col + 1, n):
+                val = abs(w[r_, col, b])
+                if val > big:
+                    big = val
+                    piv = r_
+            if piv != col:
+                for j in range(n):
+                    tmp = w[col, j, b]
+                    w[col, j, b] = w[piv, j, b]
+                    w[piv, j, b] = tmp
+                    tmp = u[col, j, b]
+                    u[col, j, b] = u[piv, j, b]
+                    u[piv, j, b] = tmp
+            inv = 1.0 / w[col, col, b]
+            for r_ in range(col + 1, n):
+                f = w[r_, col, b] * inv
+                w[r_, col, b] = f
+                for j in range(col + 1, n):
+                    w[r_, j, b] -= f * w[col, j, b]
+    for i in range(n):
+        for q_ in range(i):
+            p = w[i, q_]
+            for j in range(n):
+                r = u[i, j]
+                sq = u[q_, j]
+                for b in range(B):
+                    r[b] -= p[b] * sq[b]
+    for i in range(n - 1, -1, -1):
+        for q_ in range(i + 1, n):
+            p = w[i, q_]
+            for j in range(n):
+                r = u[i, j]
+                sq = u[q_, j]
+                for b in range(B):
+                    r[b] -= p[b] * sq[b]
+        p = w[i, i]
+        for j in range(n):
+            r = u[i, j]
+            for b in range(B):
+                r[b] /= p[b]
+    for it in range(smax):  # squarings, each system as many as its scaling
+        mm(u, u, t)
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    if it < s[b]:
+                        u[i, j, b] = t[i, j, b]
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                out[i, j, b] = u[i, j, b]
+
+
 @functools.cache
 def _compiled(name: str) -> Callable[..., Any]:
     numba = _numba()
@@ -751,11 +895,13 @@ def _compiled(name: str) -> Callable[..., Any]:
         raise RuntimeError("numba is not available (ROADBENCH_NUMBA=0 or not installed)")
     py = {"modal_pass": _modal_pass_py, "horner_pair": _horner_pair_py,
           "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py,
-          "sda": _sda_py}[name]
+          "sda": _sda_py, "expm": _expm_py}[name]
     # fastmath (reassociation) for the vectorised loops; the MVE loop keeps IEEE
-    # semantics, so its positive-definiteness check also sees a NaN, and so does the
+    # semantics, so its positive-definiteness check also sees a NaN, and so do the
     # SDA (the steady covariance stays as close as possible to the numpy iteration's)
-    return numba.njit(cache=True, fastmath=name not in ("mve_loop", "sda"), nogil=True)(py)
+    # and the exponential (pivoting sees NaNs; its rows need no reassociation)
+    ieee = ("mve_loop", "sda", "expm")
+    return numba.njit(cache=True, fastmath=name not in ieee, nogil=True)(py)
 
 
 def modal_pass(
@@ -843,3 +989,12 @@ def sda(
     conv = np.zeros(a.shape[0], dtype=np.bool_)
     _compiled("sda")(lay[0], lay[1], lay[2], float(tol), int(max_iter), conv)
     return np.ascontiguousarray(np.transpose(lay[2], (2, 0, 1))), conv
+
+
+def expm(x: np.ndarray) -> np.ndarray:
+    """Compiled matrix exponential (B, n, n) of a stack ``x`` (B, n, n) (see
+    ``_expm_py``; equal to ``scipy.linalg.expm`` to round-off, tests)."""
+    lay = np.ascontiguousarray(np.transpose(x, (1, 2, 0)), dtype=float)
+    out = np.empty_like(lay)
+    _compiled("expm")(lay, out, _PADE13)
+    return np.transpose(out, (2, 0, 1))

@@ -121,16 +121,25 @@ def measurement_batch(
     return c, h
 
 
-def discretize_batch(a: np.ndarray, g: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def discretize_batch(
+    a: np.ndarray, g: np.ndarray, dt: float, compiled: bool | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold ``(A_d, G_d)`` stacks from ``a`` (B, n, n), ``g`` (B, n, p):
     one stacked matrix exponential of the augmented matrix (as
-    ``roadbench.physics.lti.discretize``)."""
-    import scipy.linalg
+    ``roadbench.physics.lti.discretize``). ``compiled`` (default: numba available) takes
+    the kernel ``_kernels.expm`` instead of ``scipy.linalg.expm`` (equal to round-off,
+    tests)."""
     B, n, p = g.shape
     aug = np.zeros((B, n + p, n + p))
     aug[:, :n, :n] = a * dt
     aug[:, :n, n:] = g * dt
-    e = scipy.linalg.expm(aug)
+    if compiled is None:
+        compiled = _kernels.numba_enabled()
+    if compiled:
+        e = _kernels.expm(aug)
+    else:
+        import scipy.linalg
+        e = scipy.linalg.expm(aug)
     return e[:, :n, :n], e[:, :n, n:]
 
 
@@ -184,8 +193,12 @@ def _pairs_adjacent(lam: np.ndarray) -> np.ndarray:
     """(B,) bool: every eigenvalue with negative imaginary part directly follows its
     conjugate (LAPACK's order for real matrices), which the modal path relies on."""
     neg = lam.imag < 0
-    prev = np.roll(lam, 1, axis=1)
-    ok = ~neg | (np.isclose(lam, np.conj(prev), rtol=1e-12, atol=0) & (prev.imag > 0))
+    prev = np.empty_like(lam)  # np.roll(lam, 1, axis=1)
+    prev[:, 1:] = lam[:, :-1]
+    prev[:, 0] = lam[:, -1]
+    cp = np.conj(prev)
+    # np.isclose(lam, cp, rtol=1e-12, atol=0) for finite values, without its overhead
+    ok = ~neg | ((np.abs(lam - cp) <= 1e-12 * np.abs(cp)) & (prev.imag > 0))
     ok[:, 0] &= ~neg[:, 0]
     return ok.all(axis=1)
 
