@@ -16,7 +16,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop"]
+__all__ = [
+    "numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda",
+    "expm",
+]
 
 
 @functools.cache
@@ -36,78 +39,223 @@ def numba_enabled() -> bool:
     return _numba() is not None
 
 
-def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store):
+def _modal_pass_py(y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas, weights, out, store,
+                   skip, wb, i0, frac, sos, h, wout):
     """One pass over the window for S modes x B candidates (time outer, candidates inner).
 
-    ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (S, m, B) modal drive
+    ``y`` (N, m) data; ``lr``, ``li`` (S, B) poles; ``ur``, ``ui`` (m, S, B) modal drive
     of ``y``; ``x0r``, ``x0i`` (S, B) modal start; ``cr``, ``ci`` (S, Q, B) output
-    coefficients (Re(c xi)); ``dout`` (Q, m, B) direct term; ``meas`` (N, q2) target with
-    ``weights`` (q2,). Writes the outputs (N, Q, B) into ``out`` if ``store``; returns
-    J1 (B,) of the first q2 outputs.
+    coefficients (Re(c xi)); ``dout`` (m, Q, B) direct term; ``meas`` (N, q2) target with
+    ``weights`` (q2,). Writes the outputs from column ``skip`` on (N, Q - skip, B) into
+    ``out`` if ``store``; returns
+    J1 (B,) of the first q2 outputs. With ``wb`` it also writes into ``wout`` (B,) the
+    wheelbase energy of ``_wheelbase_energy_py`` from outputs ``q2`` (front road input)
+    and ``q2 + 1`` (rear), without storing them: ``e_k`` is formed as soon as the rear
+    sample ``k + i0 + 1`` exists (the front ones wait in a ring buffer), ``e_k - e_0`` is
+    filtered from rest, and the mean is removed afterwards by linearity: with ``h`` the
+    filter's response to ones from ``zi`` (its steady step state) and
+    ``mu' = mean(e) - e_0``, ``sum (g - mu' h)^2 = sum g^2 - 2 mu' sum g h + mu'^2 sum h^2``
+    (shifted by ``e_0``, the expansion does not cancel the way it would about 0).
+    The per-sample loops run over flattened (S B) and (Q B) rows wherever the sums allow
+    it (few long loops, not many of length B), three channels or two modes per sweep
+    with the partial sum in a register; the terms are added in the plain order (direct
+    term over j, then the modes over s; the state's product, then its drive over j),
+    fastmath may still contract or reorder them.
     """
     n, m = y.shape
     S, B = lr.shape
     Q = cr.shape[1]
     q2 = meas.shape[1]
-    xr = x0r.copy()
-    xi = x0i.copy()
-    acc = np.empty((Q, B))
-    nr = np.empty(B)
-    ni = np.empty(B)
+    SB = S * B
+    QB = Q * B
+    lrf = lr.reshape(SB)
+    lif = li.reshape(SB)
+    urf = ur.reshape(m, SB)
+    uif = ui.reshape(m, SB)
+    df = dout.reshape(m, QB)
+    xr = x0r.copy().reshape(SB)
+    xi = x0i.copy().reshape(SB)
+    acc = np.empty(QB)
+    nr = np.empty(SB)
+    ni = np.empty(SB)
     j1 = np.zeros(B)
+    m3 = m - m % 3
+    S2 = S - S % 2
+    # wheelbase state: ring of front inputs, previous rear input, filter sections, sums
+    n_ov = h.size
+    ring = i0 + 2
+    fbuf = np.zeros((ring if wb else 1, B))
+    prev = np.zeros(B)
+    e0 = np.zeros(B)
+    ns = sos.shape[0]
+    z0 = np.zeros((ns, B))
+    z1 = np.zeros((ns, B))
+    xw = np.empty(B)
+    gg = np.zeros(B)
+    gh = np.zeros(B)
+    se = np.zeros(B)
+    gw = 1.0 - frac
+    fq = q2 * B
+    rq = (q2 + 1) * B
     for k in range(n):
+        if m3:
+            y0, y1, y2 = y[k, 0], y[k, 1], y[k, 2]
+            for i in range(QB):
+                acc[i] = ((0.0 + df[0, i] * y0) + df[1, i] * y1) + df[2, i] * y2
+        else:
+            for i in range(QB):
+                acc[i] = 0.0
+        for j in range(3, m3, 3):
+            y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
+            for i in range(QB):
+                acc[i] = ((acc[i] + df[j, i] * y0) + df[j + 1, i] * y1) + df[j + 2, i] * y2
+        for j in range(m3, m):
+            yj = y[k, j]
+            for i in range(QB):
+                acc[i] += df[j, i] * yj
         for q in range(Q):
-            for b in range(B):
-                acc[q, b] = 0.0
-            for j in range(m):
-                yj = y[k, j]
+            a0 = q * B
+            for s in range(0, S2, 2):
+                o0 = s * B
+                o1 = o0 + B
                 for b in range(B):
-                    acc[q, b] += dout[q, j, b] * yj
-        for s in range(S):
-            for q in range(Q):
+                    acc[a0 + b] = ((acc[a0 + b] + (cr[s, q, b] * xr[o0 + b]
+                                                   - ci[s, q, b] * xi[o0 + b]))
+                                   + (cr[s + 1, q, b] * xr[o1 + b]
+                                      - ci[s + 1, q, b] * xi[o1 + b]))
+            for s in range(S2, S):
+                o = s * B
                 for b in range(B):
-                    acc[q, b] += cr[s, q, b] * xr[s, b] - ci[s, q, b] * xi[s, b]
-            for b in range(B):
-                nr[b] = lr[s, b] * xr[s, b] - li[s, b] * xi[s, b]
-                ni[b] = lr[s, b] * xi[s, b] + li[s, b] * xr[s, b]
-            for j in range(m):
-                yj = y[k, j]
-                for b in range(B):
-                    nr[b] += ur[s, j, b] * yj
-                    ni[b] += ui[s, j, b] * yj
-            for b in range(B):
-                xr[s, b] = nr[b]
-                xi[s, b] = ni[b]
+                    acc[a0 + b] += cr[s, q, b] * xr[o + b] - ci[s, q, b] * xi[o + b]
+        if m3:
+            y0, y1, y2 = y[k, 0], y[k, 1], y[k, 2]
+            for i in range(SB):
+                nr[i] = (((lrf[i] * xr[i] - lif[i] * xi[i]) + urf[0, i] * y0)
+                         + urf[1, i] * y1) + urf[2, i] * y2
+                ni[i] = (((lrf[i] * xi[i] + lif[i] * xr[i]) + uif[0, i] * y0)
+                         + uif[1, i] * y1) + uif[2, i] * y2
+        else:
+            for i in range(SB):
+                nr[i] = lrf[i] * xr[i] - lif[i] * xi[i]
+                ni[i] = lrf[i] * xi[i] + lif[i] * xr[i]
+        for j in range(3, m3, 3):
+            y0, y1, y2 = y[k, j], y[k, j + 1], y[k, j + 2]
+            for i in range(SB):
+                nr[i] = ((nr[i] + urf[j, i] * y0) + urf[j + 1, i] * y1) + urf[j + 2, i] * y2
+                ni[i] = ((ni[i] + uif[j, i] * y0) + uif[j + 1, i] * y1) + uif[j + 2, i] * y2
+        for j in range(m3, m):
+            yj = y[k, j]
+            for i in range(SB):
+                nr[i] += urf[j, i] * yj
+                ni[i] += uif[j, i] * yj
+        for i in range(SB):
+            xr[i] = nr[i]
+            xi[i] = ni[i]
         for q in range(q2):
             mk = meas[k, q]
             wq = weights[q]
+            a0 = q * B
             for b in range(B):
-                e = acc[q, b] - mk
+                e = acc[a0 + b] - mk
                 j1[b] += wq * e * e
         if store:
-            for q in range(Q):
+            ok = out[k].reshape(QB - skip * B)
+            for i in range(skip * B, QB):
+                ok[i - skip * B] = acc[i]
+        if wb:
+            kk = k - i0 - 1  # the e index completed by this rear sample
+            if kk >= 0 and kk < n_ov:
+                slot = kk % ring
                 for b in range(B):
-                    out[k, q, b] = acc[q, b]
+                    xw[b] = fbuf[slot, b] - (gw * prev[b] + frac * acc[rq + b])
+                if kk == 0:
+                    for b in range(B):
+                        e0[b] = xw[b]
+                hk = h[kk]
+                for b in range(B):
+                    se[b] += xw[b]
+                    xw[b] -= e0[b]
+                for s in range(ns):
+                    s0, s1, s2, s4, s5 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+                    for b in range(B):
+                        xb = xw[b]
+                        yv = s0 * xb + z0[s, b]
+                        z0[s, b] = s1 * xb - s4 * yv + z1[s, b]
+                        z1[s, b] = s2 * xb - s5 * yv
+                        xw[b] = yv
+                for b in range(B):
+                    gg[b] += xw[b] * xw[b]
+                    gh[b] += xw[b] * hk
+            slot = k % ring
+            for b in range(B):
+                fbuf[slot, b] = acc[fq + b]
+                prev[b] = acc[rq + b]
+    if wb:
+        hh = 0.0
+        for kk in range(n_ov):
+            hh += h[kk] * h[kk]
+        for b in range(B):
+            mu = se[b] / n_ov - e0[b]
+            wout[b] = max(gg[b] - 2.0 * mu * gh[b] + mu * mu * hh, 0.0)
     return j1
 
 
 def _horner_pair_py(y, lr, li):
     """z-transforms of the rows of ``y`` (n, m) at poles ``lam = lr + i li`` (A,):
     ``Y = sum_k lam^k y_k`` and ``Yrev = sum_k lam^(n-1-k) y_k``, as real and imaginary
-    parts (m, A) each, by Horner's scheme (backward and forward)."""
+    parts (m, A) each, by Horner's scheme (backward and forward). Four time steps per
+    sweep over the poles, the accumulators in registers (the same operations in the
+    same order as one step per sweep)."""
     n, m = y.shape
     na = lr.size
     fr = np.zeros((m, na))
     fi = np.zeros((m, na))
     rr = np.zeros((m, na))
     ri = np.zeros((m, na))
-    for k in range(n):
-        kb = n - 1 - k
-        for j in range(m):
-            yf = y[k, j]
-            yb = y[kb, j]
+    n4 = n - n % 4
+    for j in range(m):
+        for k in range(0, n4, 4):
+            # forward: Yrev <- Yrev * lam + y_k ; backward: Y <- Y * lam + y_(n-1-k)
+            f0, f1, f2, f3 = y[k, j], y[k + 1, j], y[k + 2, j], y[k + 3, j]
+            kb = n - 1 - k
+            b0, b1, b2, b3 = y[kb, j], y[kb - 1, j], y[kb - 2, j], y[kb - 3, j]
             for a in range(na):
-                # forward: Yrev <- Yrev * lam + y_k ; backward: Y <- Y * lam + y_(n-1-k)
+                L = lr[a]
+                Im = li[a]
+                r = rr[j, a]
+                i = ri[j, a]
+                t = r * L - i * Im + f0
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f1
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f2
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + f3
+                i = r * Im + i * L
+                rr[j, a] = t
+                ri[j, a] = i
+                r = fr[j, a]
+                i = fi[j, a]
+                t = r * L - i * Im + b0
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b1
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b2
+                i = r * Im + i * L
+                r = t
+                t = r * L - i * Im + b3
+                i = r * Im + i * L
+                fr[j, a] = t
+                fi[j, a] = i
+        for k in range(n4, n):
+            yf = y[k, j]
+            yb = y[n - 1 - k, j]
+            for a in range(na):
                 t = rr[j, a] * lr[a] - ri[j, a] * li[a] + yf
                 ri[j, a] = rr[j, a] * li[a] + ri[j, a] * lr[a]
                 rr[j, a] = t
@@ -122,32 +270,46 @@ def _wheelbase_energy_py(road, i0, frac, n_ov, sos, zi, out):
     ``W`` before normalisation): ``e_k = u_front(k) - u_rear(k + i0 + frac)`` (linear
     interpolation) over ``n_ov`` samples, mean removed, filtered by the second-order
     sections ``sos`` (scipy's ``sosfilt``, transposed direct form II) from the state
-    ``zi * e_0`` (``sosfilt_zi``); ``road`` (B, N, 2). Writes ``sum e_f²`` into ``out``."""
-    B = road.shape[0]
+    ``zi * e_0`` (``sosfilt_zi``); ``road`` (N, 2, B), candidates last. Writes
+    ``sum e_f²`` into ``out``. Time is the outer loop and the candidates the inner one
+    (each candidate's sums in time order), so the filter's dependency chain runs on all
+    candidates at once."""
+    B = road.shape[2]
     ns = sos.shape[0]
-    z = np.empty((ns, 2))
+    z0 = np.empty((ns, B))
+    z1 = np.empty((ns, B))
+    mean = np.zeros(B)
+    first = np.empty(B)
+    x = np.empty(B)
+    ee = np.zeros(B)
+    g = 1.0 - frac
+    for k in range(n_ov):
+        for b in range(B):
+            mean[b] += road[k, 0, b] - (g * road[k + i0, 1, b] + frac * road[k + i0 + 1, 1, b])
     for b in range(B):
-        mean = 0.0
-        for k in range(n_ov):
-            mean += road[b, k, 0] - ((1.0 - frac) * road[b, k + i0, 1]
-                                     + frac * road[b, k + i0 + 1, 1])
-        mean /= n_ov
-        first = road[b, 0, 0] - ((1.0 - frac) * road[b, i0, 1] + frac * road[b, i0 + 1, 1])
-        first -= mean
+        mean[b] /= n_ov
+        first[b] = road[0, 0, b] - (g * road[i0, 1, b] + frac * road[i0 + 1, 1, b])
+        first[b] -= mean[b]
+    for s in range(ns):
+        for b in range(B):
+            z0[s, b] = zi[s, 0] * first[b]
+            z1[s, b] = zi[s, 1] * first[b]
+    for k in range(n_ov):
+        for b in range(B):
+            x[b] = road[k, 0, b] - (g * road[k + i0, 1, b]
+                                    + frac * road[k + i0 + 1, 1, b]) - mean[b]
         for s in range(ns):
-            z[s, 0] = zi[s, 0] * first
-            z[s, 1] = zi[s, 1] * first
-        ee = 0.0
-        for k in range(n_ov):
-            x = road[b, k, 0] - ((1.0 - frac) * road[b, k + i0, 1]
-                                 + frac * road[b, k + i0 + 1, 1]) - mean
-            for s in range(ns):
-                yv = sos[s, 0] * x + z[s, 0]
-                z[s, 0] = sos[s, 1] * x - sos[s, 4] * yv + z[s, 1]
-                z[s, 1] = sos[s, 2] * x - sos[s, 5] * yv
-                x = yv
-            ee += x * x
-        out[b] = ee
+            s0, s1, s2, s4, s5 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            for b in range(B):
+                xb = x[b]
+                yv = s0 * xb + z0[s, b]
+                z0[s, b] = s1 * xb - s4 * yv + z1[s, b]
+                z1[s, b] = s2 * xb - s5 * yv
+                x[b] = yv
+        for b in range(B):
+            ee[b] += x[b] * x[b]
+    for b in range(B):
+        out[b] = ee[b]
 
 
 def _mve_loop_py(A, G, C, H, Q, R, y, x0, P0, x_hat, d_hat):
@@ -432,34 +594,345 @@ def _mve_loop_py(A, G, C, H, Q, R, y, x0, P0, x_hat, d_hat):
     return -1
 
 
+#: State dimension the SDA kernel is specialised for (the half-car's 8 states).
+_SDA_N = 8
+
+
+def _sda_py(a, g, h, tol, max_iter, conv):
+    """The structure-preserving doubling iteration of ``engine.steady_prior_batch`` on a
+    stack of B systems laid out batch-last: ``a``, ``g``, ``h`` (n, n, B), updated in
+    place (``h`` ends as the steady prior covariance). Same formulas and association
+    order as the numpy loop (``w = I + g h``, ``[wa, wg] = w⁻¹ [a, g]`` by LU with
+    partial pivoting, ``h += (a' h) wa``, ``g += (a wg) a'``, ``a = a wa``, symmetrised;
+    all systems iterate until all have converged); the systems are the inner loop (rows
+    of length B), so the products vectorise across them. Writes ``conv`` (B,) and
+    returns the number of iterations."""
+    n = _SDA_N  # a compile-time constant: the k-loops unroll, the b-loops vectorise
+    B = a.shape[2]
+    w = np.empty((n, n, B))
+    x = np.empty((n, 2 * n, B))  # [wa, wg]
+    t = np.empty((n, n, B))
+    u = np.empty((n, n, B))
+    at = np.empty((n, n, B))
+    dn = np.empty(B)
+    hh = np.empty(B)
+    it = 0
+    while it < max_iter:
+        it += 1
+        for i in range(n):
+            for j in range(n):
+                at[i, j] = a[j, i]
+        # w = I + g h; rhs [a, g]
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += g[i, k, b] * h[k, j, b]
+                    w[i, j, b] = v
+                x[i, j] = a[i, j]
+                x[i, n + j] = g[i, j]
+            r = w[i, i]
+            for b in range(B):
+                r[b] += 1.0
+        # LU with partial pivoting per system (rows of w and x swapped together)
+        for b in range(B):
+            for c in range(n):
+                piv = c
+                big = abs(w[c, c, b])
+                for r_ in range(c + 1, n):
+                    v = abs(w[r_, c, b])
+                    if v > big:
+                        big = v
+                        piv = r_
+                if piv != c:
+                    for j in range(n):
+                        v = w[c, j, b]
+                        w[c, j, b] = w[piv, j, b]
+                        w[piv, j, b] = v
+                    for j in range(2 * n):
+                        v = x[c, j, b]
+                        x[c, j, b] = x[piv, j, b]
+                        x[piv, j, b] = v
+                inv = 1.0 / w[c, c, b]
+                for r_ in range(c + 1, n):
+                    f = w[r_, c, b] * inv
+                    w[r_, c, b] = f
+                    for j in range(c + 1, n):
+                        w[r_, j, b] -= f * w[c, j, b]
+        # forward (unit lower) and back substitution, vectorised over the systems
+        for i in range(n):
+            for q_ in range(i):
+                p = w[i, q_]
+                for j in range(2 * n):
+                    r = x[i, j]
+                    s = x[q_, j]
+                    for b in range(B):
+                        r[b] -= p[b] * s[b]
+        for i in range(n - 1, -1, -1):
+            for q_ in range(i + 1, n):
+                p = w[i, q_]
+                for j in range(2 * n):
+                    r = x[i, j]
+                    s = x[q_, j]
+                    for b in range(B):
+                        r[b] -= p[b] * s[b]
+            p = w[i, i]
+            for j in range(2 * n):
+                r = x[i, j]
+                for b in range(B):
+                    r[b] /= p[b]
+        # t = a' h; u = h + t wa
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += at[i, k, b] * h[k, j, b]
+                    t[i, j, b] = v
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += t[i, k, b] * x[k, j, b]
+                    u[i, j, b] = h[i, j, b] + v
+        # t = a wg; w = g + t a'
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += a[i, k, b] * x[k, _SDA_N + j, b]
+                    t[i, j, b] = v
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += t[i, k, b] * at[k, j, b]
+                    w[i, j, b] = g[i, j, b] + v
+        # a = a wa (into t)
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for k in range(_SDA_N):
+                        v += a[i, k, b] * x[k, j, b]
+                    t[i, j, b] = v
+        dn[:] = 0.0
+        hh[:] = 0.0
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    v = 0.5 * (u[i, j, b] + u[j, i, b])
+                    d = v - h[i, j, b]
+                    dn[b] += d * d
+                    hh[b] += v * v
+                    x[i, j, b] = v  # new h (x is free now)
+                    x[i, n + j, b] = 0.5 * (w[i, j, b] + w[j, i, b])  # new g
+        for i in range(n):
+            for j in range(n):
+                h[i, j] = x[i, j]
+                g[i, j] = x[i, n + j]
+                a[i, j] = t[i, j]
+        done = True
+        for b in range(B):
+            conv[b] = np.sqrt(dn[b]) <= tol * np.sqrt(hh[b])
+            done = done and conv[b]
+        if done:
+            break
+    return it
+
+
+#: Pade (13, 13) coefficients ``b_0 .. b_13`` and the 1-norm bound theta_13 below which
+#: the approximant needs no scaling (Higham 2005, "The scaling and squaring method for
+#: the matrix exponential revisited", table 2.3 and eq. 2.3).
+_PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                    1187353796428800.0, 129060195264000.0, 10559470521600.0,
+                    670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0,
+                    16380.0, 182.0, 1.0])
+_THETA13 = 5.371920351148152
+
+
+def _expm_py(x, out, c):
+    """``exp`` of each matrix of the stack ``x`` (n, n, B), batch-last, into ``out`` (same
+    layout): scaling and squaring with the (13, 13) Pade approximant (Higham 2005),
+    ``x / 2^s`` with the smallest ``s >= 0`` that brings its 1-norm to ``<= theta_13``
+    (per system; no lower degrees, no norm-estimate refinement of ``s`` as scipy's
+    Al-Mohy-Higham variant), ``(V - U) R = V + U`` by LU with partial pivoting per
+    system, then ``s`` squarings. ``c`` = ``_PADE13``. The products and substitutions
+    are rows over the systems (vectorised)."""
+    n = x.shape[0]
+    B = x.shape[2]
+
+    def mm(p, q, r):  # r = p q for every system
+        for i in range(n):
+            for j in range(n):
+                rr = r[i, j]
+                for b in range(B):
+                    rr[b] = 0.0
+                for k in range(n):
+                    pp = p[i, k]
+                    qq = q[k, j]
+                    for b in range(B):
+                        rr[b] += pp[b] * qq[b]
+
+    s = np.zeros(B, np.int64)
+    scale = np.ones(B)
+    smax = 0
+    for b in range(B):
+        nrm = 0.0
+        for j in range(n):
+            cs = 0.0
+            for i in range(n):
+                cs += abs(x[i, j, b])
+            nrm = max(nrm, cs)
+        if nrm > _THETA13:
+            sb = int(np.ceil(np.log2(nrm / _THETA13)))
+            s[b] = sb
+            scale[b] = 2.0 ** (-sb)
+            smax = max(smax, sb)
+    a1 = np.empty((n, n, B))
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                a1[i, j, b] = x[i, j, b] * scale[b]
+    a2 = np.empty((n, n, B))
+    a4 = np.empty((n, n, B))
+    a6 = np.empty((n, n, B))
+    mm(a1, a1, a2)
+    mm(a2, a2, a4)
+    mm(a4, a2, a6)
+    t = np.empty((n, n, B))
+    u = np.empty((n, n, B))
+    v = np.empty((n, n, B))
+    w = np.empty((n, n, B))
+    # U = a1 (a6 (b13 a6 + b11 a4 + b9 a2) + b7 a6 + b5 a4 + b3 a2 + b1 I),
+    # V = a6 (b12 a6 + b10 a4 + b8 a2) + b6 a6 + b4 a4 + b2 a2 + b0 I
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                t[i, j, b] = c[13] * a6[i, j, b] + c[11] * a4[i, j, b] + c[9] * a2[i, j, b]
+                w[i, j, b] = c[12] * a6[i, j, b] + c[10] * a4[i, j, b] + c[8] * a2[i, j, b]
+    mm(a6, t, u)
+    mm(a6, w, v)
+    for i in range(n):
+        for j in range(n):
+            d1 = c[1] if i == j else 0.0
+            d0 = c[0] if i == j else 0.0
+            for b in range(B):
+                u[i, j, b] += c[7] * a6[i, j, b] + c[5] * a4[i, j, b] + c[3] * a2[i, j, b] + d1
+                v[i, j, b] += c[6] * a6[i, j, b] + c[4] * a4[i, j, b] + c[2] * a2[i, j, b] + d0
+    mm(a1, u, t)  # t = U
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                w[i, j, b] = v[i, j, b] - t[i, j, b]
+                u[i, j, b] = v[i, j, b] + t[i, j, b]
+    # (V - U) R = V + U: LU with partial pivoting per system (w), R into u
+    for b in range(B):
+        for col in range(n):
+            piv = col
+            big = abs(w[col, col, b])
+            for r_ in range(col + 1, n):
+                val = abs(w[r_, col, b])
+                if val > big:
+                    big = val
+                    piv = r_
+            if piv != col:
+                for j in range(n):
+                    tmp = w[col, j, b]
+                    w[col, j, b] = w[piv, j, b]
+                    w[piv, j, b] = tmp
+                    tmp = u[col, j, b]
+                    u[col, j, b] = u[piv, j, b]
+                    u[piv, j, b] = tmp
+            inv = 1.0 / w[col, col, b]
+            for r_ in range(col + 1, n):
+                f = w[r_, col, b] * inv
+                w[r_, col, b] = f
+                for j in range(col + 1, n):
+                    w[r_, j, b] -= f * w[col, j, b]
+    for i in range(n):
+        for q_ in range(i):
+            p = w[i, q_]
+            for j in range(n):
+                r = u[i, j]
+                sq = u[q_, j]
+                for b in range(B):
+                    r[b] -= p[b] * sq[b]
+    for i in range(n - 1, -1, -1):
+        for q_ in range(i + 1, n):
+            p = w[i, q_]
+            for j in range(n):
+                r = u[i, j]
+                sq = u[q_, j]
+                for b in range(B):
+                    r[b] -= p[b] * sq[b]
+        p = w[i, i]
+        for j in range(n):
+            r = u[i, j]
+            for b in range(B):
+                r[b] /= p[b]
+    for it in range(smax):  # squarings, each system as many as its scaling
+        mm(u, u, t)
+        for i in range(n):
+            for j in range(n):
+                for b in range(B):
+                    if it < s[b]:
+                        u[i, j, b] = t[i, j, b]
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                out[i, j, b] = u[i, j, b]
+
+
 @functools.cache
 def _compiled(name: str) -> Callable[..., Any]:
     numba = _numba()
     if numba is None:
         raise RuntimeError("numba is not available (ROADBENCH_NUMBA=0 or not installed)")
     py = {"modal_pass": _modal_pass_py, "horner_pair": _horner_pair_py,
-          "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py}[name]
+          "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py,
+          "sda": _sda_py, "expm": _expm_py}[name]
     # fastmath (reassociation) for the vectorised loops; the MVE loop keeps IEEE
-    # semantics, so its positive-definiteness check also sees a NaN
-    return numba.njit(cache=True, fastmath=name != "mve_loop", nogil=True)(py)
+    # semantics, so its positive-definiteness check also sees a NaN, and so do the
+    # SDA (the steady covariance stays as close as possible to the numpy iteration's)
+    # and the exponential (pivoting sees NaNs; its rows need no reassociation)
+    ieee = ("mve_loop", "sda", "expm")
+    return numba.njit(cache=True, fastmath=name not in ieee, nogil=True)(py)
 
 
 def modal_pass(
     y: np.ndarray, lr: np.ndarray, li: np.ndarray, ur: np.ndarray, ui: np.ndarray,
     x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray, ci: np.ndarray, dout: np.ndarray,
-    meas: np.ndarray, weights: np.ndarray, store: bool,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Compiled modal pass (see ``_modal_pass_py``): J1 (B,) and, with ``store``, the
-    outputs (N, Q, B)."""
+    meas: np.ndarray, weights: np.ndarray, store: bool, skip: int = 0,
+    wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Compiled modal pass (see ``_modal_pass_py``; here ``ur``, ``ui`` (S, m, B) and
+    ``dout`` (Q, m, B)): J1 (B,), with ``store`` the outputs from column ``skip`` on
+    (N, Q - skip, B), and with ``wheelbase = (i0, frac, sos, h)`` the unnormalised
+    wheelbase energy (B,) in m² of outputs q2, q2 + 1 (else None)."""
     n = y.shape[0]
     Q, B = cr.shape[1], cr.shape[2]
-    out = np.empty((n, Q, B)) if store else np.empty((1, Q, B))
+    out = np.empty((n if store else 1, Q - int(skip), B))
     c = np.ascontiguousarray
+    if wheelbase is None:
+        i0, frac, sos, h = 0, 0.0, np.zeros((1, 6)), np.zeros(1)
+    else:
+        i0, frac, sos, h = wheelbase
+        if h.size < 2 or Q < meas.shape[1] + 2:
+            raise ValueError("the wheelbase energy needs 2 overlapping samples and the "
+                             "two road-input outputs")
+    wout = np.zeros(B)
     j1 = _compiled("modal_pass")(
-        c(y), c(lr), c(li), c(ur), c(ui), c(x0r), c(x0i), c(cr), c(ci), c(dout), c(meas),
-        c(weights), out, bool(store),
+        c(y), c(lr), c(li), c(np.transpose(ur, (1, 0, 2))), c(np.transpose(ui, (1, 0, 2))),
+        c(x0r), c(x0i), c(cr), c(ci), c(np.transpose(dout, (1, 0, 2))), c(meas),
+        c(weights), out, bool(store), int(skip), wheelbase is not None, int(i0),
+        float(frac), c(sos, dtype=float), c(h, dtype=float), wout,
     )
-    return j1, (out if store else None)
+    return j1, (out if store else None), (None if wheelbase is None else wout)
 
 
 def horner_pair(y: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -477,7 +950,9 @@ def wheelbase_energy(
     """Compiled energy (B,) of the filtered wheelbase difference (see
     ``_wheelbase_energy_py``); ``road`` (B, N, 2) in m, result in m²."""
     out = np.empty(road.shape[0])
-    _compiled("wheelbase_energy")(road, int(i0), float(frac), int(n_ov),
+    # (N, 2, B); no copy when road is a view of modal_pass's candidates-last outputs
+    lay = np.ascontiguousarray(np.transpose(road, (1, 2, 0)), dtype=float)
+    _compiled("wheelbase_energy")(lay, int(i0), float(frac), int(n_ov),
                                   np.ascontiguousarray(sos, dtype=float),
                                   np.ascontiguousarray(zi, dtype=float), out)
     return out
@@ -503,7 +978,29 @@ def mve_loop(
     return x_hat, d_hat
 
 
-_NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop")
+def sda(
+    a: np.ndarray, g: np.ndarray, h: np.ndarray, tol: float, max_iter: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Compiled SDA (see ``_sda_py``) from stacks ``a``, ``g``, ``h`` (B, n, n), n = 8:
+    the steady prior covariance (B, n, n) and ``converged`` (B,) bool."""
+    if a.shape[1:] != (_SDA_N, _SDA_N):
+        raise ValueError(f"the SDA kernel is for n = {_SDA_N} states, got {a.shape[1:]}")
+    lay = [np.ascontiguousarray(np.transpose(v, (1, 2, 0)), dtype=float) for v in (a, g, h)]
+    conv = np.zeros(a.shape[0], dtype=np.bool_)
+    _compiled("sda")(lay[0], lay[1], lay[2], float(tol), int(max_iter), conv)
+    return np.ascontiguousarray(np.transpose(lay[2], (2, 0, 1))), conv
+
+
+def expm(x: np.ndarray) -> np.ndarray:
+    """Compiled matrix exponential (B, n, n) of a stack ``x`` (B, n, n) (see
+    ``_expm_py``; equal to ``scipy.linalg.expm`` to round-off, tests)."""
+    lay = np.ascontiguousarray(np.transpose(x, (1, 2, 0)), dtype=float)
+    out = np.empty_like(lay)
+    _compiled("expm")(lay, out, _PADE13)
+    return np.transpose(out, (2, 0, 1))
+
+
+_NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda", "expm")
 
 
 def preload(freeze: bool = False) -> int:

@@ -121,16 +121,25 @@ def measurement_batch(
     return c, h
 
 
-def discretize_batch(a: np.ndarray, g: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def discretize_batch(
+    a: np.ndarray, g: np.ndarray, dt: float, compiled: bool | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold ``(A_d, G_d)`` stacks from ``a`` (B, n, n), ``g`` (B, n, p):
     one stacked matrix exponential of the augmented matrix (as
-    ``roadbench.physics.lti.discretize``)."""
-    import scipy.linalg
+    ``roadbench.physics.lti.discretize``). ``compiled`` (default: numba available) takes
+    the kernel ``_kernels.expm`` instead of ``scipy.linalg.expm`` (equal to round-off,
+    tests)."""
     B, n, p = g.shape
     aug = np.zeros((B, n + p, n + p))
     aug[:, :n, :n] = a * dt
     aug[:, :n, n:] = g * dt
-    e = scipy.linalg.expm(aug)
+    if compiled is None:
+        compiled = _kernels.numba_enabled()
+    if compiled:
+        e = _kernels.expm(aug)
+    else:
+        import scipy.linalg
+        e = scipy.linalg.expm(aug)
     return e[:, :n, :n], e[:, :n, n:]
 
 
@@ -184,8 +193,12 @@ def _pairs_adjacent(lam: np.ndarray) -> np.ndarray:
     """(B,) bool: every eigenvalue with negative imaginary part directly follows its
     conjugate (LAPACK's order for real matrices), which the modal path relies on."""
     neg = lam.imag < 0
-    prev = np.roll(lam, 1, axis=1)
-    ok = ~neg | (np.isclose(lam, np.conj(prev), rtol=1e-12, atol=0) & (prev.imag > 0))
+    prev = np.empty_like(lam)  # np.roll(lam, 1, axis=1)
+    prev[:, 1:] = lam[:, :-1]
+    prev[:, 0] = lam[:, -1]
+    cp = np.conj(prev)
+    # np.isclose(lam, cp, rtol=1e-12, atol=0) for finite values, without its overhead
+    ok = ~neg | ((np.abs(lam - cp) <= 1e-12 * np.abs(cp)) & (prev.imag > 0))
     ok[:, 0] &= ~neg[:, 0]
     return ok.all(axis=1)
 
@@ -200,7 +213,7 @@ def _sym(x: np.ndarray) -> np.ndarray:
 
 def steady_prior_batch(
     A: np.ndarray, G: np.ndarray, C: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
-    tol: float = 1e-14, max_iter: int = 60,
+    tol: float = 1e-14, max_iter: int = 60, compiled: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Steady prior covariance ``P^x_{k|k-1}`` (B, n, n) of the MVE for stacked systems.
 
@@ -211,6 +224,8 @@ def steady_prior_batch(
     structure-preserving doubling algorithm (Chu, Fan, Lin 2005), whose ``k``-th iterate
     equals the Riccati recursion from zero after ``2^k`` steps. Returns ``(P, converged)``
     with ``converged`` (B,) bool: relative change of the iterate below ``tol``.
+    ``compiled`` (default: numba available) runs the iteration as the kernel
+    ``_kernels.sda`` (same formulas and order; equal to round-off, tests).
     """
     n = A.shape[-1]
     rinv = np.linalg.inv(R)
@@ -222,6 +237,10 @@ def steady_prior_batch(
     pir = rinv - rih @ info_inv @ _t(rih)
     gs = _sym(_t(C) @ pir @ C)
     a, g, h = _t(abar), gs, qbar
+    if compiled is None:
+        compiled = _kernels.numba_enabled() and n == _kernels._SDA_N
+    if compiled:  # the same iteration, batch-last and vectorised over the systems
+        return _kernels.sda(a, g, h, tol, max_iter)
     eye = np.eye(n)
     converged = np.zeros(A.shape[0], dtype=bool)
     for _ in range(int(max_iter)):
@@ -379,13 +398,34 @@ class SteadyMVE:
         return _Steady(C, H, F, Bf, out, dout, pi, ok)
 
     def run(
-        self, params: np.ndarray, road: bool, keep: bool, force: bool = True
+        self, params: np.ndarray, road: bool, keep: bool, force: bool = True,
+        road_only: bool = False,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """J1 (B,); with ``road`` also the outputs (B, N, q + 2 [+ 2]): set II, the road
         input under both wheels (m) and, with ``force``, the tyre forces kt_i (d_i - x_wi)
-        (N); with ``keep`` also ``z0*`` (B, 8)."""
+        (N); with ``keep`` also ``z0*`` (B, 8). ``road_only`` leaves set II out of the
+        outputs (B, N, 2 [+ 2]), which then need not be stored (J1 is summed anyway)."""
+        return self._run(params, road, keep, force, road_only, None)[:3]
+
+    def run_wheelbase(
+        self, params: np.ndarray, wheelbase: tuple[int, float, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """J1 (B,) and the unnormalised wheelbase energy (B,) in m² of the road inputs
+        (compiled kernel, ``wheelbase = (i0, frac, sos, h)``, see
+        ``_kernels._modal_pass_py``), the road inputs not stored; the energy is NaN for
+        candidates the exact loop took, whose road inputs (B, N, 2) are returned instead
+        (None if there are none)."""
+        j1, outs, _, energy = self._run(params, True, False, False, True, wheelbase)
+        return j1, energy, outs
+
+    def _run(
+        self, params: np.ndarray, road: bool, keep: bool, force: bool, road_only: bool,
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
         st = self.steady(params, road=road, force=force)
-        n_out = len(self.objective_channels) + (2 + 2 * force if road else 0)
+        q2 = len(self.objective_channels)
+        skip = q2 if road and road_only else 0  # output columns not returned
+        n_out = q2 + (2 + 2 * force if road else 0) - skip
         B = params.shape[0]
         n_s = self._y.shape[0]
         j1 = np.full(B, np.inf)
@@ -395,8 +435,15 @@ class SteadyMVE:
         lam = lam.astype(complex)
         V = V.astype(complex)
         good = st.ok & (np.max(np.abs(lam), axis=1) < 1.0)
+        # condition of the eigenvectors in the 1-norm, ||V||_1 ||V^-1||_1 (within a factor
+        # 8 of the 2-norm's; the inverse is the modal path's U anyway, no SVD needed)
         cond = np.full(B, np.inf)
-        cond[good] = np.linalg.cond(V[good])
+        U = np.full(V.shape, np.nan, dtype=complex)
+        if np.any(good):
+            Ug = np.linalg.inv(V[good])
+            U[good] = Ug
+            cond[good] = (np.max(np.sum(np.abs(V[good]), axis=1), axis=1)
+                          * np.max(np.sum(np.abs(Ug), axis=1), axis=1))
         modal = good & (cond < 1e8) & _pairs_adjacent(lam)
         for b in np.flatnonzero(good & ~modal):  # defective or nearly so: exact loop
             self.n_fallback += 1
@@ -405,12 +452,16 @@ class SteadyMVE:
             if road:
                 if outs is None:
                     outs = np.full((B, n_s, n_out), np.nan)
-                outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])
+                outs[b] = np.hstack([set2, rd, tyre] if force else [set2, rd])[:, skip:]
+        energy = np.full(B, np.nan)
         idx = np.flatnonzero(modal)
         if idx.size:
-            j1_m, outs_m, z0_m = self.modal(st, lam, V, idx, store=road)
+            j1_m, outs_m, z0_m, e_m = self.modal(st, lam, V, idx, store=road, skip=skip, U=U,
+                                                 wheelbase=wheelbase)
             j1[idx] = j1_m
-            if road:
+            if e_m is not None:
+                energy[idx] = e_m
+            if road and wheelbase is None:
                 if idx.size == B:
                     outs = outs_m
                 else:
@@ -419,9 +470,9 @@ class SteadyMVE:
                     outs[idx] = outs_m
             if keep:
                 z0[idx] = z0_m
-        if road and outs is None:
+        if road and outs is None and wheelbase is None:
             outs = np.full((B, n_s, n_out), np.nan)
-        return j1, outs, z0
+        return j1, outs, z0, energy
 
     def _start_transforms(self, la: np.ndarray) -> np.ndarray:
         """``[Y(la), Yrev(la)]`` (A, 2m) of the start window (numpy path): powers la^k
@@ -440,10 +491,14 @@ class SteadyMVE:
         return (self._ystart_T @ powers.view(float)).view(complex).T
 
     def modal(
-        self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        self, st: _Steady, lam: np.ndarray, V: np.ndarray, idx: np.ndarray, store: bool = True,
+        skip: int = 0, U: np.ndarray | None = None,
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
         """The modal fast path for candidates ``idx`` (all with a stable, diagonalisable F):
-        J1 (b,), the outputs (b, N, q) if ``store`` (else None) and ``z0*`` (b, 8).
+        J1 (b,), the outputs (b, N, q - skip) if ``store`` (else None; the first ``skip``
+        output columns left out), ``z0*`` (b, 8) and, with ``wheelbase`` (compiled path
+        only; nothing stored then), the wheelbase energy (b,) in m² (else None).
 
         The pass over the window is compiled (``roadbench.estimation._kernels``) when
         numba is available, else numpy (a strided scan and real matrix products); the two
@@ -451,7 +506,7 @@ class SteadyMVE:
         n1 = self._n1
         nb = idx.size
         lam, V = lam[idx], V[idx]
-        U = np.linalg.inv(V)
+        U = np.linalg.inv(V) if U is None else U[idx]  # U = V^-1 (given by run())
         ub = U @ st.Bf[idx]  # (b, 8, m): modal drive of y
         cm = st.C[idx] @ V  # (b, m, 8)
         om = st.Out[idx] @ V  # (b, q, 8)
@@ -479,11 +534,17 @@ class SteadyMVE:
         # W = U' (Omega o Gm) U, b = U' beta, z0* = (P0^-1 + W)^-1 (P0^-1 x0 + b).
         lil = lam[:, :, None] * lam[:, None, :]
         ubzy = np.einsum("bjm,bim->bij", ub, zy)  # (UBf)_j . Y(lam_i)
-        X = (lam[:, :, None] * ubzy - (lam**n1)[:, :, None] * xiN[:, None, :]) / (1.0 - lil)
+        lam_n = lam**n1
+        one_lil = 1.0 - lil
+        X = (lam[:, :, None] * ubzy - lam_n[:, :, None] * xiN[:, None, :]) / one_lil
         cpi = _t(cm) @ st.Pi[idx]  # (b, 8, m)
         omega = cpi @ cm  # (b, 8, 8)
         beta = np.einsum("bim,bim->bi", cpi, zy) - np.einsum("bij,bij->bi", omega, X)
-        gm = (1.0 - lil**n1) / (1.0 - lil)
+        # (lam_i lam_j)^n1: compiled path from lam^n1 (the complex power of the (b, 8, 8)
+        # products is the dearer op; the two differ by ~1e-16 relative); the numpy path
+        # keeps its arithmetic
+        lil_n = lam_n[:, :, None] * lam_n[:, None, :] if compiled else lil**n1
+        gm = (1.0 - lil_n) / one_lil
         W = (_t(U) @ (omega * gm) @ U).real
         bvec = np.einsum("bji,bj->bi", U, beta).real
         rhs = (self._p0inv @ self.x0)[None, :] + bvec
@@ -494,20 +555,27 @@ class SteadyMVE:
         coef = weight[ab, ai][:, None] * om[ab, :, ai]  # (A, q)
         ubA = ub[ab, ai]  # (A, m)
         bounds = np.searchsorted(ab, np.arange(nb + 1))
+        energy = None
         if compiled:
-            j1, pred = self._pass_compiled(la, ubA, xi0[ab, ai], coef, st.Dout[idx], ab,
-                                           bounds, store)
+            j1, pred, energy = self._pass_compiled(
+                la, ubA, xi0[ab, ai], coef, st.Dout[idx], ab, bounds,
+                store and wheelbase is None, skip, wheelbase)
         else:
+            if wheelbase is not None:
+                raise ValueError("the fused wheelbase energy needs the compiled kernels")
             j1, pred = self._pass_numpy(la, ubA, xi0[ab, ai], coef, st.Dout[idx], bounds)
-            pred = pred if store else None
-        return j1, pred, z0
+            pred = pred[:, :, skip:] if store else None
+        return j1, pred, z0, energy
 
     def _pass_compiled(
         self, la: np.ndarray, ubA: np.ndarray, x0A: np.ndarray, coef: np.ndarray,
-        dout: np.ndarray, ab: np.ndarray, bounds: np.ndarray, store: bool,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+        dout: np.ndarray, ab: np.ndarray, bounds: np.ndarray, store: bool, skip: int = 0,
+        wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The pass by the compiled kernel: modes laid out in slots (S, b), zero-padded
-        where a candidate has fewer active modes (padding contributes exactly 0)."""
+        where a candidate has fewer active modes (padding contributes exactly 0). The
+        stored outputs (from column ``skip`` on) are a (b, N, q - skip) view of the
+        kernel's candidates-last array (N, q - skip, b)."""
         nb = bounds.size - 1
         slot = np.arange(la.size) - bounds[ab]
         S = int(np.max(np.diff(bounds)))
@@ -520,11 +588,11 @@ class SteadyMVE:
         x0r[slot, ab], x0i[slot, ab] = x0A.real, x0A.imag
         cr, ci = np.zeros((S, q, nb)), np.zeros((S, q, nb))
         cr[slot, :, ab], ci[slot, :, ab] = coef.real, coef.imag
-        j1, out = _kernels.modal_pass(
+        j1, out, energy = _kernels.modal_pass(
             self._y, lr, li, ur, ui, x0r, x0i, cr, ci, np.transpose(dout, (1, 2, 0)),
-            self.measured, self.weights, store,
+            self.measured, self.weights, store, skip, wheelbase,
         )
-        return j1, (None if out is None else out.transpose(2, 0, 1))
+        return j1, (None if out is None else out.transpose(2, 0, 1)), energy
 
     def _pass_numpy(
         self, la: np.ndarray, ubA: np.ndarray, x0A: np.ndarray, coef: np.ndarray,
