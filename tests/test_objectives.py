@@ -581,3 +581,39 @@ def test_fused_wheelbase_energy_in_the_modal_pass_equals_sosfilt(offset):
             assert j1[0] == 0.0  # set II is 0 and so is its target
             got[b] = energy[0]
         np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+@needs_numba
+def test_fused_and_stored_wheelbase_agree_on_every_kind_of_candidate(noisy, monkeypatch):
+    """J1W's terms with the wheelbase energy fused into the modal pass equal those from
+    the stored road inputs (``wheelbase_energy``) for the truth, random candidates, one
+    the exact loop must take (as for a near-defective filter; forced here by declaring
+    its poles unpaired) and one whose model is not finite (NaN parameters: J1 = inf,
+    W = NaN, in both)."""
+    import roadbench.estimation.engine as engine_mod
+
+    paired = engine_mod._pairs_adjacent
+
+    def one_unpaired(lam):
+        flags = paired(lam)
+        if flags.size == 6:  # the population below (not the nominal one of __init__)
+            flags[1] = False  # candidate 1: the exact loop
+        return flags
+
+    monkeypatch.setattr(engine_mod, "_pairs_adjacent", one_unpaired)
+    task, truth = noisy
+    obj = MVEObjective(task, "J1W")
+    rng = np.random.default_rng(5)
+    X = np.vstack([_truth_x(obj, truth),
+                   obj.lower + rng.random((5, len(obj.names))) * (obj.upper - obj.lower)])
+    X[-1, 0] = np.nan
+    fused = obj.terms(X)
+    stored_obj = MVEObjective(task, "J1W")
+    stored_obj._fused_wheelbase = lambda params: None
+    stored = stored_obj.terms(X)
+    assert obj.n_fallback == stored_obj.n_fallback == 1
+    for name in ("j1", "wheelbase"):
+        np.testing.assert_allclose(fused[name][:-1], stored[name][:-1], rtol=1e-12)
+    assert fused["j1"][-1] == stored["j1"][-1] == np.inf
+    assert np.isnan(fused["wheelbase"][-1]) and np.isnan(stored["wheelbase"][-1])
+

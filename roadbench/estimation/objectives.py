@@ -313,8 +313,8 @@ class MVEObjective:
         spec = self._fused_wheelbase(params) if road else None
         if spec is not None:  # W inside the compiled pass, the road inputs never stored
             j1, energy, outs = self.engine.run_wheelbase(params, spec)
-            wb = energy / self._road_norm
-            miss = np.flatnonzero(np.isnan(energy))  # the exact loop's candidates
+            wb = energy / self._road_norm  # NaN where the filter is unstable, as unfused
+            miss = np.flatnonzero(np.isnan(energy) & np.isfinite(j1))  # the exact loop's
             if miss.size:
                 wb[miss] = self._wheelbase_term(params[miss], outs[miss], None)
             return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
