@@ -1003,12 +1003,37 @@ def expm(x: np.ndarray) -> np.ndarray:
 _NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda", "expm")
 
 
-def preload(freeze: bool = False) -> int:
+def warm_up() -> int:
+    """Compile every kernel for the argument types the engine passes it (or load them
+    from the cache), by one call each on tiny inputs, so that processes forked
+    afterwards compile nothing. Returns how many kernels were called; 0 without numba."""
+    if _numba() is None:
+        return 0
+    y = np.linspace(0.0, 1.0, 16).reshape(8, 2)
+    one = np.full((1, 1), 0.5)
+    sos = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    modal_pass(y, one, one, np.zeros((1, 2, 1)), np.zeros((1, 2, 1)), one, one,
+               np.zeros((1, 3, 1)), np.zeros((1, 3, 1)), np.ones((3, 2, 1)), np.zeros((8, 1)),
+               np.ones(1), True, 0, (1, 0.5, sos, np.ones(6)))
+    horner_pair(y, np.array([0.5 + 0.1j]))
+    wheelbase_energy(np.ones((1, 8, 2)), 1, 0.5, 6, sos, np.zeros((1, 2)))
+    eye = np.eye(2)
+    mve_loop(0.5 * eye, np.ones((2, 1)), np.array([[1.0, 0.0]]), np.ones((1, 1)), eye,
+             np.eye(1), y[:, :1], np.zeros(2), eye)
+    e8 = np.eye(_SDA_N)[None]
+    sda(0.5 * e8, e8, e8, 1e-14, 2)
+    expm(np.zeros((1, 3, 3)))
+    return len(_NAMES)
+
+
+def preload(freeze: bool = False, warm: bool = True) -> int:
     """Load every compiled overload of the kernels that numba's cache index holds (no
-    compilation when the cache is current), e.g. in a worker server before it forks.
-    ``freeze``: afterwards the kernels neither read nor write cache files (a new
-    signature compiles in memory only). Returns how many overloads were loaded; 0
-    without numba. Uses numba's cache internals, and does nothing if they differ."""
+    compilation when the cache is current), e.g. in a worker server before it forks;
+    with ``warm`` then :func:`warm_up` (compiles, once, what the cache lacked: a fresh
+    install's first run). ``freeze``: afterwards the kernels neither read nor write
+    cache files (a new signature compiles in memory only). Returns how many overloads
+    were loaded from the cache; 0 without numba. Uses numba's cache internals, and
+    loads nothing if they differ."""
     if _numba() is None:
         return 0
     from numba.core.caching import NullCache
@@ -1024,6 +1049,9 @@ def preload(freeze: bool = False) -> int:
                     n += 1
         except Exception:  # noqa: BLE001 - another numba's internals: a fresh load later
             pass
-        if freeze:
-            disp._cache = NullCache()
+    if warm:
+        warm_up()
+    if freeze:
+        for name in _NAMES:
+            _compiled(name)._cache = NullCache()
     return n
