@@ -359,7 +359,8 @@ def test_compiled_and_numpy_paths_agree(noisy, monkeypatch, kind):
     """The numba kernels (``roadbench.estimation._kernels``) against the pure-numpy path
     (strided scan, block powers, ``scipy.signal.sosfilt``), which share no loop code:
     objective values, set II, road input and ``z0*`` of the truth and 7 random candidates
-    within 1e-10 relative (measured 1e-14..1.2e-13; fastmath reorders sums)."""
+    within 1e-10 relative (measured 1e-14..1.2e-13 with the numpy SDA; with the compiled
+    SDA, whose fixed point differs by 5e-14 relative, up to 1.7e-11 on the values)."""
     task, truth = noisy
     obj = MVEObjective(task, kind)
     rng = np.random.default_rng(11)
@@ -372,6 +373,54 @@ def test_compiled_and_numpy_paths_agree(noisy, monkeypatch, kind):
         assert np.all(np.isfinite(want))
         scale = np.max(np.abs(want), axis=tuple(range(1, want.ndim)), keepdims=True)
         assert np.max(np.abs(got - want) / scale) < 1e-10
+
+
+@needs_numba
+def test_compiled_sda_equals_the_numpy_iteration(noisy):
+    """``_kernels.sda`` (batch-last, vectorised over the systems) vs the numpy SDA loop
+    of ``steady_prior_batch`` on the true vehicle and 24 random ones: the same
+    convergence flags and the same fixed point within 1e-12 relative (measured 5e-14:
+    the LU and the products round differently from LAPACK and BLAS)."""
+    task, truth = noisy
+    rng = np.random.default_rng(8)
+    car = truth.vehicle
+    params = np.vstack([[getattr(car, p) for p in PARAMETER_NAMES], _random_params(rng, 24)])
+    ac, gc = state_space_batch(params)
+    A, G = discretize_batch(ac, gc, task.dt)
+    C, H = measurement_batch(ac, gc, SET_I)
+    R = np.diag(noise_std(task, SET_I) ** 2)
+    Q = np.eye(8) * Q_DEFAULT
+    got, ok = steady_prior_batch(A, G, C, H, Q, R, compiled=True)
+    want, ok_ref = steady_prior_batch(A, G, C, H, Q, R, compiled=False)
+    assert ok.all() and ok_ref.all()
+    scale = np.max(np.abs(want), axis=(1, 2))
+    assert np.max(np.max(np.abs(got - want), axis=(1, 2)) / scale) < 1e-12
+    np.testing.assert_array_equal(got, np.swapaxes(got, 1, 2))  # symmetric, as numpy's
+    few, ok_few = steady_prior_batch(A, G, C, H, Q, R, max_iter=3, compiled=True)
+    few_ref, _ = steady_prior_batch(A, G, C, H, Q, R, max_iter=3, compiled=False)
+    assert not ok_few.any()  # the same iterate after 3 doublings, not converged
+    assert np.max(np.abs(few - few_ref)) < 1e-12 * np.max(np.abs(few_ref))
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_engine_road_only_outputs_are_the_road_columns(noisy, monkeypatch, compiled):
+    """``SteadyMVE.run(road_only=True)`` (what J1W's wheelbase term reads, set II not
+    stored) returns exactly the road and tyre-force columns of the full outputs, with
+    the same J1, on the compiled and the numpy path."""
+    if compiled and not _kernels.numba_enabled():
+        pytest.skip("numba not available")
+    if not compiled:
+        monkeypatch.setattr(_kernels, "numba_enabled", lambda: False)
+    task, truth = noisy
+    obj = MVEObjective(task, "J1W")
+    rng = np.random.default_rng(3)
+    params = obj.parameters(obj.lower + rng.random((5, len(obj.names))) * (obj.upper - obj.lower))
+    q2 = len(obj.objective_channels)
+    for force in (False, True):
+        j1, full, _ = obj.engine.run(params, road=True, keep=False, force=force)
+        j1_r, road, _ = obj.engine.run(params, road=True, keep=False, force=force, road_only=True)
+        np.testing.assert_array_equal(j1_r, j1)
+        np.testing.assert_array_equal(road, full[:, :, q2:])
 
 
 @needs_numba
@@ -388,6 +437,58 @@ def test_compiled_start_transforms_equal_direct_sums():
     ref_f, ref_r = pw @ y, pw[:, ::-1] @ y
     for got, ref in ((got_f, ref_f), (got_r, ref_r)):
         assert np.max(np.abs(got - ref)) < 1e-12 * np.max(np.abs(ref))
+
+
+def test_pairs_adjacent_equals_the_isclose_definition():
+    """``engine._pairs_adjacent`` (written out) vs its definition with ``np.roll`` and
+    ``np.isclose(rtol=1e-12, atol=0)``: conjugate pairs in LAPACK order, swapped pairs,
+    partners off by 1e-13 and 1e-11 relative, a pair split by a real eigenvalue, a
+    negative imaginary part first. Bit-identical flags."""
+    from roadbench.estimation.engine import _pairs_adjacent
+
+    def ref(lam):
+        neg = lam.imag < 0
+        prev = np.roll(lam, 1, axis=1)
+        ok = ~neg | (np.isclose(lam, np.conj(prev), rtol=1e-12, atol=0) & (prev.imag > 0))
+        ok[:, 0] &= ~neg[:, 0]
+        return ok.all(axis=1)
+
+    rng = np.random.default_rng(6)
+    z = 0.99 * np.exp(1j * rng.uniform(0.01, 3.0, (12, 4)))
+    lam = np.empty((12, 8), complex)
+    lam[:, 0::2], lam[:, 1::2] = z, np.conj(z)
+    lam[1, [0, 1]] = lam[1, [1, 0]]  # negative first
+    lam[2, 3] *= 1 + 1e-13
+    lam[3, 3] *= 1 + 1e-11
+    lam[4, 2:5] = [lam[4, 2], 0.5, lam[4, 3]]  # split by a real one
+    lam[5, 1] = lam[5, 0]  # partner with positive imaginary part
+    lam[6] = lam[6].real + 0j  # all real
+    got = _pairs_adjacent(lam)
+    np.testing.assert_array_equal(got, ref(lam))
+    assert got[0] and not got[1] and got[2] and not got[3] and not got[4] and got[6]
+
+
+@needs_numba
+def test_compiled_expm_equals_scipy():
+    """``_kernels.expm`` (Pade 13, scaling and squaring, batch-last) vs
+    ``scipy.linalg.expm``: the half-car's augmented ZOH matrices of 40 random vehicles
+    at dt = 0.5, 2 and 10 ms (1-norms 2.4 to 174, 0 to 5 squarings) through
+    ``discretize_batch``, and random 6 x 6 matrices of 1-norm 0.5, 3 and 8. Measured:
+    7.5e-15 (ZOH, largest at 10 ms), 2.2e-14 (random, norm 8) of the largest entry."""
+    rng = np.random.default_rng(5)
+    a, g = state_space_batch(_random_params(rng, 40))
+    for dt in (5e-4, 2e-3, 1e-2):
+        got = discretize_batch(a, g, dt, compiled=True)
+        want = discretize_batch(a, g, dt, compiled=False)
+        for x, ref in zip(got, want, strict=True):
+            err = np.max(np.abs(x - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
+            assert err.max() < 1e-13
+    for norm in (0.5, 3.0, 8.0):
+        x = rng.standard_normal((20, 6, 6))
+        x *= norm / np.max(np.sum(np.abs(x), axis=1), axis=1)[:, None, None]
+        ref = scipy.linalg.expm(x)
+        err = np.max(np.abs(_kernels.expm(x) - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
+        assert err.max() < 5e-13
 
 
 @needs_numba
@@ -441,3 +542,78 @@ def test_compiled_mve_loop_equals_the_numpy_loop(noisy):
         got = mve.mve_filter(A, G, C, H, Q, R, y, task.x0_mean, task.x0_cov, compiled=True)
         for a, b in ((got.x_hat, ref.x_hat), (got.d_hat, ref.d_hat)):
             assert np.max(np.abs(a - b)) < 1e-10 * np.max(np.abs(b))
+
+
+@needs_numba
+@pytest.mark.parametrize("offset", [0.0, 1e3], ids=["zero-mean", "offset"])
+def test_fused_wheelbase_energy_in_the_modal_pass_equals_sosfilt(offset):
+    """The wheelbase energy formed inside ``modal_pass`` (road inputs never stored: a
+    ring buffer for the front, the mean removed afterwards by linearity) vs
+    ``scipy.signal.sosfilt`` on the stored difference, as ``wheelbase_energy`` computes
+    it. The pass is driven with one zero mode, so its outputs are the direct term
+    ``D' y_k``: outputs 1 and 2 (after one set-II output) are the two channels of ``y``,
+    the front and rear road input. Integer and fractional delays; with a DC offset 1000
+    times the fluctuation on the front input (mean / std of the difference 33-207; the
+    expansion about ``e_0``, not 0, keeps its cancellation small). Measured: 3e-14 (zero
+    mean), 1e-13 (offset) relative."""
+    rng = np.random.default_rng(9)
+    n, B = 900, 3
+    road = np.cumsum(rng.standard_normal((B, n, 2)), axis=1) * 1e-3
+    road[:, :, 0] += offset * 1e-3 * np.arange(1, B + 1)[:, None]
+    sos = scipy.signal.butter(4, 15.0, fs=2000.0, output="sos")
+    zi = scipy.signal.sosfilt_zi(sos)
+    for tau in (40.0, 40.37):
+        i0 = int(np.floor(tau))
+        frac = tau - i0
+        n_ov = n - i0 - 1
+        want = _kernels.wheelbase_energy(road, i0, frac, n_ov, sos, zi)
+        h = scipy.signal.sosfilt(sos, np.ones(n_ov), zi=zi)[0]
+        got = np.empty(B)
+        for b in range(B):  # one candidate per pass: y is shared by the candidates
+            y = road[b]  # (n, 2)
+            dout = np.zeros((3, 2, 1))  # (Q, m, B): output 0 (set II) 0, 1 = y0, 2 = y1
+            dout[1, 0, 0] = dout[2, 1, 0] = 1.0
+            z = np.zeros((1, 1))
+            j1, _, energy = _kernels.modal_pass(
+                y, z, z, np.zeros((1, 2, 1)), np.zeros((1, 2, 1)), z, z,
+                np.zeros((1, 3, 1)), np.zeros((1, 3, 1)), dout, np.zeros((n, 1)),
+                np.ones(1), False, 0, (i0, frac, sos, h))
+            assert j1[0] == 0.0  # set II is 0 and so is its target
+            got[b] = energy[0]
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+@needs_numba
+def test_fused_and_stored_wheelbase_agree_on_every_kind_of_candidate(noisy, monkeypatch):
+    """J1W's terms with the wheelbase energy fused into the modal pass equal those from
+    the stored road inputs (``wheelbase_energy``) for the truth, random candidates, one
+    the exact loop must take (as for a near-defective filter; forced here by declaring
+    its poles unpaired) and one whose model is not finite (NaN parameters: J1 = inf,
+    W = NaN, in both)."""
+    import roadbench.estimation.engine as engine_mod
+
+    paired = engine_mod._pairs_adjacent
+
+    def one_unpaired(lam):
+        flags = paired(lam)
+        if flags.size == 6:  # the population below (not the nominal one of __init__)
+            flags[1] = False  # candidate 1: the exact loop
+        return flags
+
+    monkeypatch.setattr(engine_mod, "_pairs_adjacent", one_unpaired)
+    task, truth = noisy
+    obj = MVEObjective(task, "J1W")
+    rng = np.random.default_rng(5)
+    X = np.vstack([_truth_x(obj, truth),
+                   obj.lower + rng.random((5, len(obj.names))) * (obj.upper - obj.lower)])
+    X[-1, 0] = np.nan
+    fused = obj.terms(X)
+    stored_obj = MVEObjective(task, "J1W")
+    stored_obj._fused_wheelbase = lambda params: None
+    stored = stored_obj.terms(X)
+    assert obj.n_fallback == stored_obj.n_fallback == 1
+    for name in ("j1", "wheelbase"):
+        np.testing.assert_allclose(fused[name][:-1], stored[name][:-1], rtol=1e-12)
+    assert fused["j1"][-1] == stored["j1"][-1] == np.inf
+    assert np.isnan(fused["wheelbase"][-1]) and np.isnan(stored["wheelbase"][-1])
+

@@ -271,10 +271,12 @@ class MVEObjective:
         self._road_norm = 1.0
         self._wb_compliance = bool(wheelbase_compliance)
         self._wb_sos = None
+        self._wb_fused: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
         if self.wheelbase_weight and wheelbase_cutoff:
             fc = float(wheelbase_cutoff) * float(task.nominal.natural_frequencies(damped=True)[-1])
             if fc < 0.5 / task.dt:
                 self._wb_sos = scipy.signal.butter(4, fc, fs=1.0 / task.dt, output="sos")
+                self._wb_zi = scipy.signal.sosfilt_zi(self._wb_sos)
         if self.wheelbase_weight:
             x_nom = np.array([getattr(task.nominal, p) for p in self.names])
             _, outs, _ = self.engine.run(self.parameters(x_nom), road=True, keep=False)
@@ -308,11 +310,19 @@ class MVEObjective:
         mismatch, 0 unless weighted), ``wheelbase`` (0 unless weighted)."""
         params = self.parameters(X)
         road = bool(self.wheelbase_weight)
-        j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance)
-        if road:
-            q = len(self.objective_channels)
-            force = outs[:, :, q + 2:q + 4] if self._wb_compliance else None
-            wb = self._wheelbase_term(params, outs[:, :, q:q + 2], force)
+        spec = self._fused_wheelbase(params) if road else None
+        if spec is not None:  # W inside the compiled pass, the road inputs never stored
+            j1, energy, outs = self.engine.run_wheelbase(params, spec)
+            wb = energy / self._road_norm  # NaN where the filter is unstable, as unfused
+            miss = np.flatnonzero(np.isnan(energy) & np.isfinite(j1))  # the exact loop's
+            if miss.size:
+                wb[miss] = self._wheelbase_term(params[miss], outs[miss], None)
+            return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
+        j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance,
+                                      road_only=True)
+        if road:  # outs: road input (and tyre forces) only
+            force = outs[:, :, 2:4] if self._wb_compliance else None
+            wb = self._wheelbase_term(params, outs[:, :, 0:2], force)
         else:
             wb = np.zeros_like(j1)
         return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
@@ -334,6 +344,31 @@ class MVEObjective:
         a, _ = state_space_batch(params)
         fhat = damped_frequencies_batch(a, self.frequencies.size)
         return np.sum(((self.frequencies - fhat) / self.frequencies) ** 2, axis=1)
+
+    def _fused_wheelbase(
+        self, params: np.ndarray
+    ) -> tuple[int, float, np.ndarray, np.ndarray] | None:
+        """``(i0, frac, sos, h)`` for the compiled pass's wheelbase energy, or None where
+        it does not apply (numpy path, compliance profiled out, no low-pass, a wheelbase
+        that differs between the candidates, fewer than 2 overlapping samples); ``h`` is
+        the low-pass's response to ones from its steady step state (~1)."""
+        if (self._wb_compliance or self._wb_sos is None or not _kernels.numba_enabled()):
+            return None
+        ia1, ia2 = PARAMETER_NAMES.index("a1"), PARAMETER_NAMES.index("a2")
+        tau = (params[:, ia1] + params[:, ia2]) / (self.task.speed * self.task.dt)
+        if not np.all(tau == tau[0]):
+            return None
+        tau = float(tau[0])
+        i0 = int(np.floor(tau))
+        n_ov = self.engine._y.shape[0] - i0 - 1
+        if n_ov < 2:
+            return None
+        cached = self._wb_fused.get(tau)
+        if cached is None:
+            import scipy.signal
+            h = scipy.signal.sosfilt(self._wb_sos, np.ones(n_ov), zi=self._wb_zi)[0]
+            cached = self._wb_fused[tau] = (i0, tau - i0, self._wb_sos, h)
+        return cached
 
     def _wheelbase_term(
         self, params: np.ndarray, road: np.ndarray, force: np.ndarray | None
@@ -358,7 +393,6 @@ class MVEObjective:
         difference ``g`` of the tyre forces is formed too and the pavement compliance
         ``c`` minimising ``|e + c g|²`` is profiled out in closed form.
         """
-        import scipy.signal
         i0 = int(np.floor(tau))
         frac = tau - i0
         n_ov = road.shape[1] - i0 - 1
@@ -366,8 +400,7 @@ class MVEObjective:
             return np.zeros(road.shape[0])
         k = 2 if self._wb_compliance else 1
         if k == 1 and self._wb_sos is not None and _kernels.numba_enabled():
-            sos = self._wb_sos
-            ee = _kernels.wheelbase_energy(road, i0, frac, n_ov, sos, scipy.signal.sosfilt_zi(sos))
+            ee = _kernels.wheelbase_energy(road, i0, frac, n_ov, self._wb_sos, self._wb_zi)
             return ee / self._road_norm
         front = road[:, :n_ov, 0]
         rear = road[:, i0:i0 + n_ov, 1]
@@ -382,7 +415,8 @@ class MVEObjective:
             np.subtract(force[:, :n_ov, 0], rear_f, out=diff[:, 1])
         diff -= diff.mean(axis=2, keepdims=True)
         if self._wb_sos is not None:
-            zi = scipy.signal.sosfilt_zi(self._wb_sos)[:, None, None, :] * diff[None, :, :, :1]
+            import scipy.signal
+            zi = self._wb_zi[:, None, None, :] * diff[None, :, :, :1]
             diff = scipy.signal.sosfilt(self._wb_sos, diff, axis=2, zi=zi)[0]
         e = diff[:, 0]
         ee = np.einsum("bn,bn->b", e, e)
