@@ -39,7 +39,7 @@ NOT_RUN: dict[str, str] = {
     "python -m pytest -m bench": "speed measurements: they need a quiet machine",
     "bash .ci/run": "it is what runs these blocks",
     "roadbench paper --fast": "minutes of optimisation (4 min 21 s on 2 cores)",
-    "roadbench paper --jobs 2": "the whole reproduction: 4 min 38 s on 2 cores with drives "
+    "roadbench paper --jobs 2": "the whole reproduction: 2 min 20 s on 2 cores with drives "
                                 "cached, plus simulating them on a fresh clone",
     "roadbench paper --fast --jobs 2": "minutes of optimisation and simulation",
     'roadbench run --suite standard --estimator mve-nominal --estimator axle-displacement '
