@@ -315,7 +315,7 @@ class MVEObjective:
             j1, energy, outs = self.engine.run_wheelbase(params, spec)
             wb = energy / self._road_norm  # NaN where the filter is unstable, as unfused
             miss = np.flatnonzero(np.isnan(energy) & np.isfinite(j1))  # the exact loop's
-            if miss.size:
+            if miss.size and outs is not None:  # (no loop candidate: W stays NaN)
                 wb[miss] = self._wheelbase_term(params[miss], outs[miss], None)
             return {"j1": j1, "freq": self._freq_term(params), "wheelbase": wb}
         j1, outs, _ = self.engine.run(params, road=road, keep=False, force=self._wb_compliance,
