@@ -22,11 +22,14 @@ improved by less than ``stall_tol`` = 1e-3 relative over the last 1 000 evaluati
 None: run it to its budget). The local phase always runs to L-BFGS-B's own convergence
 (or the budget).
 
-Versions: 3 has version 2's method, settings and budget on the faster objective kernels
-(compiled SDA and matrix exponential, the J1W wheelbase term inside the modal pass; equal
-to round-off, so the optimiser's comparisons, and with them its path, can differ from
-version 2's in rare near-ties). The budget (version 2; version 1 ran 13 000 population
-evaluations and 2 000 polish).
+Versions: 4 has version 3's method, settings and budget on the objective's generated
+modal-pass kernels (``roadbench.estimation._lane_source``: the pass unrolled for the usual
+shapes, 16 candidates per vectorised loop; equal to round-off, ~1e-15 relative, so again
+only near-ties can move the path). 3 has version 2's method, settings and budget on the
+faster objective kernels (compiled SDA and matrix exponential, the J1W wheelbase term
+inside the modal pass; equal to round-off, so the optimiser's comparisons, and with them
+its path, can differ from version 2's in rare near-ties). The budget (version 2; version 1
+ran 13 000 population evaluations and 2 000 polish).
 Section 5 of the paper fixes the optimiser (cuckoo search, 25 nests; docs/paper-notes.md: pa =
 0.25, Lévy beta = 1.5) but prints no number of generations, evaluations or stopping rule,
 and Yang's reference implementation stops at a tolerance or an iteration cap. So the
@@ -154,7 +157,7 @@ class MVECuckoo(_MVEOptimiser):
     """The paper's method: MVE + cuckoo search on J2 (or J1)."""
 
     name = "mve-cuckoo"
-    version = "3"
+    version = "4"
     description = "paper's method: MVE profile, vehicle parameters by cuckoo search on J2/J1"
     optimiser = cuckoo_search
     population_arg = "n_nests"
@@ -164,7 +167,7 @@ class MVEPSO(_MVEOptimiser):
     """The paper's method with particle swarm instead of cuckoo search."""
 
     name = "mve-pso"
-    version = "3"
+    version = "4"
     description = "MVE profile, vehicle parameters by particle swarm (constriction) on J2/J1"
     optimiser = particle_swarm
     population_arg = "n_particles"

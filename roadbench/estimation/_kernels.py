@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from roadbench.estimation import _lane_kernels, _lane_source
+
 __all__ = [
     "numba_enabled", "modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda",
     "expm",
@@ -895,7 +897,9 @@ def _compiled(name: str) -> Callable[..., Any]:
         raise RuntimeError("numba is not available (ROADBENCH_NUMBA=0 or not installed)")
     py = {"modal_pass": _modal_pass_py, "horner_pair": _horner_pair_py,
           "wheelbase_energy": _wheelbase_energy_py, "mve_loop": _mve_loop_py,
-          "sda": _sda_py, "expm": _expm_py}[name]
+          "sda": _sda_py, "expm": _expm_py}.get(name)
+    if py is None:  # a generated lane kernel (_lane_kernels.py)
+        py = getattr(_lane_kernels, name)
     # fastmath (reassociation) for the vectorised loops; the MVE loop keeps IEEE
     # semantics, so its positive-definiteness check also sees a NaN, and so do the
     # SDA (the steady covariance stays as close as possible to the numpy iteration's)
@@ -925,6 +929,11 @@ def modal_pass(
         if h.size < 2 or Q < meas.shape[1] + 2:
             raise ValueError("the wheelbase energy needs 2 overlapping samples and the "
                              "two road-input outputs")
+    variant = _lane_variant(lr.shape[0], y.shape[1], Q, meas.shape[1], store, wheelbase)
+    if variant is not None:
+        j1, wout = _lane_pass(variant, y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas,
+                              weights, wheelbase)
+        return j1, None, (None if wheelbase is None else wout)
     wout = np.zeros(B)
     j1 = _compiled("modal_pass")(
         c(y), c(lr), c(li), c(np.transpose(ur, (1, 0, 2))), c(np.transpose(ui, (1, 0, 2))),
@@ -933,6 +942,71 @@ def modal_pass(
         float(frac), c(sos, dtype=float), c(h, dtype=float), wout,
     )
     return j1, (out if store else None), (None if wheelbase is None else wout)
+
+
+def _lane_variant(
+    S: int, m: int, Q: int, q2: int, store: bool,
+    wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
+) -> tuple[int, int, int, int, int] | None:
+    """The generated kernel (``_lane_source.VARIANTS``) for a pass that stores nothing:
+    the smallest with at least ``S`` modes and the rest of the shape equal, else None."""
+    if store:
+        return None
+    ns = 0 if wheelbase is None else int(np.shape(wheelbase[2])[0])
+    if ns == 0 and Q != q2:
+        return None
+    fits = [v for v in _lane_source.VARIANTS if v[0] >= S and v[1:] == (m, Q, q2, ns)]
+    return min(fits) if fits else None
+
+
+def _lane_pass(
+    variant: tuple[int, int, int, int, int], y: np.ndarray, lr: np.ndarray, li: np.ndarray,
+    ur: np.ndarray, ui: np.ndarray, x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray,
+    ci: np.ndarray, dout: np.ndarray, meas: np.ndarray, weights: np.ndarray,
+    wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`modal_pass` (no outputs stored) by a generated kernel: the candidates in
+    blocks of ``LANES`` (zero-padded: padding contributes nothing to the real ones),
+    the modes zero-padded to the variant's. Returns J1 (B,) and the wheelbase energy
+    (B,) in m² (zeros without ``wheelbase``)."""
+    S, m, Q, q2, ns = variant
+    lay = _lane_source.layout(*variant)
+    L = _lane_source.LANES
+    s_act, B = lr.shape
+    nb = -(-B // L)
+    co = np.zeros((lay["NCO"], nb * L))
+    rows = ((lay["DF"], np.transpose(dout, (1, 0, 2)).reshape(m * Q, B)),
+            (lay["CR"], cr.reshape(s_act * Q, B)), (lay["CI"], ci.reshape(s_act * Q, B)),
+            (lay["LR"], lr), (lay["LI"], li),
+            (lay["UR"], ur.reshape(s_act * m, B)), (lay["UI"], ui.reshape(s_act * m, B)))
+    for r0, block in rows:
+        co[r0:r0 + block.shape[0], :B] = block
+    st = np.zeros((lay["NST"], nb * L))
+    st[lay["XR"]:lay["XR"] + s_act, :B] = x0r
+    st[lay["XI"]:lay["XI"] + s_act, :B] = x0i
+
+    def blocked(a: np.ndarray) -> np.ndarray:  # (rows, nb L) -> flat (nb, rows, L)
+        return np.ascontiguousarray(a.reshape(a.shape[0], nb, L).transpose(1, 0, 2)).ravel()
+
+    co_b, st_b = blocked(co), blocked(st)
+    wst = np.zeros(nb * lay["NW"] * L)
+    if wheelbase is None:
+        i0, frac, sos, h = 0, 0.0, np.zeros((1, 6)), np.zeros(1)
+    else:
+        i0, frac, sos, h = wheelbase
+    fbuf = np.zeros((int(i0) + 2) * nb * L if ns else 1)
+    _compiled(_lane_source.kernel_name(*variant))(
+        np.ascontiguousarray(y, dtype=float), co_b, st_b, np.ascontiguousarray(meas),
+        np.ascontiguousarray(weights, dtype=float), nb, int(i0), float(frac),
+        np.ascontiguousarray(sos, dtype=float), np.ascontiguousarray(h, dtype=float), wst, fbuf)
+    j1 = st_b.reshape(nb, lay["NST"], L)[:, lay["JJ"]].ravel()[:B]
+    if not ns:
+        return j1, np.zeros(B)
+    w = wst.reshape(nb, lay["NW"], L)
+    n_ov = h.size
+    mu = w[:, lay["SE"]] / n_ov - w[:, lay["E0"]]
+    energy = w[:, lay["GG"]] - 2.0 * mu * w[:, lay["GH"]] + mu * mu * float(np.dot(h, h))
+    return j1, np.maximum(energy, 0.0).ravel()[:B]
 
 
 def horner_pair(y: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1000,7 +1074,8 @@ def expm(x: np.ndarray) -> np.ndarray:
     return np.transpose(out, (2, 0, 1))
 
 
-_NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda", "expm")
+_NAMES = ("modal_pass", "horner_pair", "wheelbase_energy", "mve_loop", "sda", "expm",
+          *(_lane_source.kernel_name(*v) for v in _lane_source.VARIANTS))
 
 
 def warm_up() -> int:
@@ -1016,6 +1091,13 @@ def warm_up() -> int:
                np.zeros((1, 3, 1)), np.zeros((1, 3, 1)), np.ones((3, 2, 1)), np.zeros((8, 1)),
                np.ones(1), True, 0, (1, 0.5, sos, np.ones(6)))
     horner_pair(y, np.array([0.5 + 0.1j]))
+    for S, m, Q, q2, ns in _lane_source.VARIANTS:  # the generated passes, each shape
+        yl = np.linspace(0.0, 1.0, 8 * m).reshape(8, m)
+        z = np.zeros((S, 1))
+        wb = (1, 0.5, np.repeat(sos, ns, axis=0), np.ones(6)) if ns else None
+        modal_pass(yl, z + 0.5, z, np.zeros((S, m, 1)), np.zeros((S, m, 1)), z, z,
+                   np.zeros((S, Q, 1)), np.zeros((S, Q, 1)), np.zeros((Q, m, 1)),
+                   np.zeros((8, q2)), np.ones(q2), False, 0, wb)
     wheelbase_energy(np.ones((1, 8, 2)), 1, 0.5, 6, sos, np.zeros((1, 2)))
     eye = np.eye(2)
     mve_loop(0.5 * eye, np.ones((2, 1)), np.array([[1.0, 0.0]]), np.ones((1, 1)), eye,
