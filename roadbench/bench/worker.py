@@ -120,7 +120,8 @@ def _copy_kernel_cache(dest: Path) -> bool:
     (``roadbench/estimation/__pycache__/_kernels.*.nbi|nbc`` and ``_lane_kernels.*``,
     written by any earlier unsandboxed use), laid out as numba's ``NUMBA_CACHE_DIR``
     locator expects. Without it the worker, which cannot write the in-tree cache,
-    recompiles every kernel (measured: ``mve-nominal`` 5.5 CPU-s instead of 0.4, and a CPU column that counts the compiler).
+    recompiles every kernel (measured: ``mve-nominal`` 5.5 CPU-s instead of 0.4, and a
+    CPU column that counts the compiler).
     A copy per worker, never a shared writable directory: a plugin may alter only its
     own copy. Returns whether anything was copied."""
     from roadbench.estimation import _kernels

@@ -929,10 +929,12 @@ def modal_pass(
         if h.size < 2 or Q < meas.shape[1] + 2:
             raise ValueError("the wheelbase energy needs 2 overlapping samples and the "
                              "two road-input outputs")
-    variant = _lane_variant(lr.shape[0], y.shape[1], Q, meas.shape[1], store, wheelbase)
+    slots = None if store else _lane_slots(lr, li, ur, ui, x0r, x0i, cr, ci)
+    variant = None if slots is None else _lane_variant(slots[2], y.shape[1], Q,
+                                                       meas.shape[1], store, wheelbase)
     if variant is not None:
         j1, wout = _lane_pass(variant, y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas,
-                              weights, wheelbase)
+                              weights, wheelbase, slots)
         return j1, None, (None if wheelbase is None else wout)
     wout = np.zeros(B)
     j1 = _compiled("modal_pass")(
@@ -948,8 +950,8 @@ def _lane_variant(
     S: int, m: int, Q: int, q2: int, store: bool,
     wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
 ) -> tuple[int, int, int, int, int] | None:
-    """The generated kernel (``_lane_source.VARIANTS``) for a pass that stores nothing:
-    the smallest with at least ``S`` modes and the rest of the shape equal, else None."""
+    """The generated kernel (``_lane_source.VARIANTS``) for a pass that stores nothing
+    with ``S`` slots (see :func:`_lane_slots`) and the rest of the shape equal, else None."""
     if store:
         return None
     ns = 0 if wheelbase is None else int(np.shape(wheelbase[2])[0])
@@ -959,31 +961,73 @@ def _lane_variant(
     return min(fits) if fits else None
 
 
+def _lane_slots(
+    lr: np.ndarray, li: np.ndarray, ur: np.ndarray, ui: np.ndarray, x0r: np.ndarray,
+    x0i: np.ndarray, cr: np.ndarray, ci: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Where each mode of ``modal_pass``'s layout (S, B) goes in the generated kernels':
+    complex modes (``li != 0``) a slot each, first; real modes (``li == 0``) two to a
+    slot, the first in its real part (``part`` 0), the second in its imaginary part (1;
+    a real mode's own imaginary part has a zero output coefficient, so it is dropped);
+    unused modes (the zero padding: every coefficient 0, ``part`` -1) nowhere. Returns
+    ``(slot, part, slots needed)``; ``part`` is 2 for a complex mode; a real mode with a
+    nonzero imaginary output coefficient (not the engine's) makes the need unmeetable."""
+    used = ((lr != 0.0) | (li != 0.0) | (x0r != 0.0) | (x0i != 0.0)
+            | np.any(ur != 0.0, axis=1) | np.any(ui != 0.0, axis=1)
+            | np.any(cr != 0.0, axis=1) | np.any(ci != 0.0, axis=1))
+    cplx = used & (li != 0.0)
+    real = used & ~cplx
+    c_rank = np.cumsum(cplx, axis=0) - 1
+    r_rank = np.cumsum(real, axis=0) - 1
+    n_c = c_rank[-1] + 1
+    slot = np.where(cplx, c_rank, n_c[None, :] + r_rank // 2)
+    part = np.where(cplx, 2, np.where(real, r_rank % 2, -1))
+    need = int(np.max(n_c + (r_rank[-1] + 2) // 2)) if li.size else 0
+    if np.any(real[:, None, :] & (ci != 0.0)):  # not the engine's modes: no packing
+        need = np.iinfo(np.int32).max
+    return slot, part, need
+
+
 def _lane_pass(
     variant: tuple[int, int, int, int, int], y: np.ndarray, lr: np.ndarray, li: np.ndarray,
     ur: np.ndarray, ui: np.ndarray, x0r: np.ndarray, x0i: np.ndarray, cr: np.ndarray,
     ci: np.ndarray, dout: np.ndarray, meas: np.ndarray, weights: np.ndarray,
     wheelbase: tuple[int, float, np.ndarray, np.ndarray] | None,
+    slots: tuple[np.ndarray, np.ndarray, int],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`modal_pass` (no outputs stored) by a generated kernel: the candidates in
-    blocks of ``LANES`` (zero-padded: padding contributes nothing to the real ones),
-    the modes zero-padded to the variant's. Returns J1 (B,) and the wheelbase energy
-    (B,) in m² (zeros without ``wheelbase``)."""
+    """:func:`modal_pass` (no outputs stored) by a generated kernel: the modes packed
+    into slots (:func:`_lane_slots`), the candidates in blocks of ``LANES`` (zero-padded:
+    padding contributes nothing to the real ones). Returns J1 (B,) and the wheelbase
+    energy (B,) in m² (zeros without ``wheelbase``)."""
     S, m, Q, q2, ns = variant
     lay = _lane_source.layout(*variant)
     L = _lane_source.LANES
-    s_act, B = lr.shape
+    s_in, B = lr.shape
     nb = -(-B // L)
+    slot, part, _ = slots
     co = np.zeros((lay["NCO"], nb * L))
-    rows = ((lay["DF"], np.transpose(dout, (1, 0, 2)).reshape(m * Q, B)),
-            (lay["CR"], cr.reshape(s_act * Q, B)), (lay["CI"], ci.reshape(s_act * Q, B)),
-            (lay["LR"], lr), (lay["LI"], li),
-            (lay["UR"], ur.reshape(s_act * m, B)), (lay["UI"], ui.reshape(s_act * m, B)))
-    for r0, block in rows:
-        co[r0:r0 + block.shape[0], :B] = block
     st = np.zeros((lay["NST"], nb * L))
-    st[lay["XR"]:lay["XR"] + s_act, :B] = x0r
-    st[lay["XI"]:lay["XI"] + s_act, :B] = x0i
+    co[lay["DF"]:lay["DF"] + m * Q, :B] = np.transpose(dout, (1, 0, 2)).reshape(m * Q, B)
+    # the real part of each slot: a complex mode's or a first real mode
+    s_i, b_i = np.nonzero((part == 0) | (part == 2))
+    t = slot[s_i, b_i]
+    co[lay["LR"] + t, b_i] = lr[s_i, b_i]
+    co[lay["LI"] + t, b_i] = li[s_i, b_i]
+    co[lay["UR"] + t[:, None] * m + np.arange(m), b_i[:, None]] = ur[s_i, :, b_i]
+    co[lay["CR"] + t[:, None] * Q + np.arange(Q), b_i[:, None]] = cr[s_i, :, b_i]
+    st[lay["XR"] + t, b_i] = x0r[s_i, b_i]
+    c_i = part[s_i, b_i] == 2  # complex modes: their imaginary part too
+    sc, bc, tc = s_i[c_i], b_i[c_i], t[c_i]
+    co[lay["LD"] + tc, bc] = lr[sc, bc]
+    co[lay["UI"] + tc[:, None] * m + np.arange(m), bc[:, None]] = ui[sc, :, bc]
+    co[lay["CI"] + tc[:, None] * Q + np.arange(Q), bc[:, None]] = ci[sc, :, bc]
+    st[lay["XI"] + tc, bc] = x0i[sc, bc]
+    s2, b2 = np.nonzero(part == 1)  # second real modes: the imaginary part of a slot
+    t2 = slot[s2, b2]
+    co[lay["LD"] + t2, b2] = lr[s2, b2]
+    co[lay["UI"] + t2[:, None] * m + np.arange(m), b2[:, None]] = ur[s2, :, b2]
+    co[lay["CI"] + t2[:, None] * Q + np.arange(Q), b2[:, None]] = -cr[s2, :, b2]
+    st[lay["XI"] + t2, b2] = x0r[s2, b2]
 
     def blocked(a: np.ndarray) -> np.ndarray:  # (rows, nb L) -> flat (nb, rows, L)
         return np.ascontiguousarray(a.reshape(a.shape[0], nb, L).transpose(1, 0, 2)).ravel()

@@ -7,7 +7,7 @@ by ``_kernels`` (numba, fastmath, cached) when numba is available.
 """
 
 LANES = 16
-VARIANTS = ((4, 6, 2, 2, 0), (8, 6, 2, 2, 0), (4, 6, 4, 2, 2), (8, 6, 4, 2, 2))
+VARIANTS = ((4, 6, 2, 2, 0), (4, 6, 4, 2, 2))
 
 
 def lane_pass_s4_m6_q2_j2_w0(y, co, st, meas, weights, nb, i0, frac, sos, h,
@@ -26,7 +26,7 @@ def lane_pass_s4_m6_q2_j2_w0(y, co, st, meas, weights, nb, i0, frac, sos, h,
         m0 = meas[k, 0]
         m1 = meas[k, 1]
         for b in range(nb):
-            cb = b * 1344
+            cb = b * 1408
             xb = b * 160
             for ln in range(16):
                 xr0 = st[xb + 0 + ln]
@@ -48,22 +48,22 @@ def lane_pass_s4_m6_q2_j2_w0(y, co, st, meas, weights, nb, i0, frac, sos, h,
                 e0 = o0 - m0
                 e1 = o1 - m1
                 st[xb + 128 + ln] = ((st[xb + 128 + ln] + w0 * e0 * e0) + w1 * e1 * e1)
-                nr0 = ((((co[cb + 448 + ln] * xr0 - co[cb + 512 + ln] * xi0) + co[cb + 576 + ln] * y0) + co[cb + 592 + ln] * y1) + co[cb + 608 + ln] * y2)
-                nr0 = (((nr0 + co[cb + 624 + ln] * y3) + co[cb + 640 + ln] * y4) + co[cb + 656 + ln] * y5)
-                ni0 = ((((co[cb + 448 + ln] * xi0 + co[cb + 512 + ln] * xr0) + co[cb + 960 + ln] * y0) + co[cb + 976 + ln] * y1) + co[cb + 992 + ln] * y2)
-                ni0 = (((ni0 + co[cb + 1008 + ln] * y3) + co[cb + 1024 + ln] * y4) + co[cb + 1040 + ln] * y5)
-                nr1 = ((((co[cb + 464 + ln] * xr1 - co[cb + 528 + ln] * xi1) + co[cb + 672 + ln] * y0) + co[cb + 688 + ln] * y1) + co[cb + 704 + ln] * y2)
-                nr1 = (((nr1 + co[cb + 720 + ln] * y3) + co[cb + 736 + ln] * y4) + co[cb + 752 + ln] * y5)
-                ni1 = ((((co[cb + 464 + ln] * xi1 + co[cb + 528 + ln] * xr1) + co[cb + 1056 + ln] * y0) + co[cb + 1072 + ln] * y1) + co[cb + 1088 + ln] * y2)
-                ni1 = (((ni1 + co[cb + 1104 + ln] * y3) + co[cb + 1120 + ln] * y4) + co[cb + 1136 + ln] * y5)
-                nr2 = ((((co[cb + 480 + ln] * xr2 - co[cb + 544 + ln] * xi2) + co[cb + 768 + ln] * y0) + co[cb + 784 + ln] * y1) + co[cb + 800 + ln] * y2)
-                nr2 = (((nr2 + co[cb + 816 + ln] * y3) + co[cb + 832 + ln] * y4) + co[cb + 848 + ln] * y5)
-                ni2 = ((((co[cb + 480 + ln] * xi2 + co[cb + 544 + ln] * xr2) + co[cb + 1152 + ln] * y0) + co[cb + 1168 + ln] * y1) + co[cb + 1184 + ln] * y2)
-                ni2 = (((ni2 + co[cb + 1200 + ln] * y3) + co[cb + 1216 + ln] * y4) + co[cb + 1232 + ln] * y5)
-                nr3 = ((((co[cb + 496 + ln] * xr3 - co[cb + 560 + ln] * xi3) + co[cb + 864 + ln] * y0) + co[cb + 880 + ln] * y1) + co[cb + 896 + ln] * y2)
-                nr3 = (((nr3 + co[cb + 912 + ln] * y3) + co[cb + 928 + ln] * y4) + co[cb + 944 + ln] * y5)
-                ni3 = ((((co[cb + 496 + ln] * xi3 + co[cb + 560 + ln] * xr3) + co[cb + 1248 + ln] * y0) + co[cb + 1264 + ln] * y1) + co[cb + 1280 + ln] * y2)
-                ni3 = (((ni3 + co[cb + 1296 + ln] * y3) + co[cb + 1312 + ln] * y4) + co[cb + 1328 + ln] * y5)
+                nr0 = ((((co[cb + 448 + ln] * xr0 - co[cb + 512 + ln] * xi0) + co[cb + 640 + ln] * y0) + co[cb + 656 + ln] * y1) + co[cb + 672 + ln] * y2)
+                nr0 = (((nr0 + co[cb + 688 + ln] * y3) + co[cb + 704 + ln] * y4) + co[cb + 720 + ln] * y5)
+                ni0 = ((((co[cb + 576 + ln] * xi0 + co[cb + 512 + ln] * xr0) + co[cb + 1024 + ln] * y0) + co[cb + 1040 + ln] * y1) + co[cb + 1056 + ln] * y2)
+                ni0 = (((ni0 + co[cb + 1072 + ln] * y3) + co[cb + 1088 + ln] * y4) + co[cb + 1104 + ln] * y5)
+                nr1 = ((((co[cb + 464 + ln] * xr1 - co[cb + 528 + ln] * xi1) + co[cb + 736 + ln] * y0) + co[cb + 752 + ln] * y1) + co[cb + 768 + ln] * y2)
+                nr1 = (((nr1 + co[cb + 784 + ln] * y3) + co[cb + 800 + ln] * y4) + co[cb + 816 + ln] * y5)
+                ni1 = ((((co[cb + 592 + ln] * xi1 + co[cb + 528 + ln] * xr1) + co[cb + 1120 + ln] * y0) + co[cb + 1136 + ln] * y1) + co[cb + 1152 + ln] * y2)
+                ni1 = (((ni1 + co[cb + 1168 + ln] * y3) + co[cb + 1184 + ln] * y4) + co[cb + 1200 + ln] * y5)
+                nr2 = ((((co[cb + 480 + ln] * xr2 - co[cb + 544 + ln] * xi2) + co[cb + 832 + ln] * y0) + co[cb + 848 + ln] * y1) + co[cb + 864 + ln] * y2)
+                nr2 = (((nr2 + co[cb + 880 + ln] * y3) + co[cb + 896 + ln] * y4) + co[cb + 912 + ln] * y5)
+                ni2 = ((((co[cb + 608 + ln] * xi2 + co[cb + 544 + ln] * xr2) + co[cb + 1216 + ln] * y0) + co[cb + 1232 + ln] * y1) + co[cb + 1248 + ln] * y2)
+                ni2 = (((ni2 + co[cb + 1264 + ln] * y3) + co[cb + 1280 + ln] * y4) + co[cb + 1296 + ln] * y5)
+                nr3 = ((((co[cb + 496 + ln] * xr3 - co[cb + 560 + ln] * xi3) + co[cb + 928 + ln] * y0) + co[cb + 944 + ln] * y1) + co[cb + 960 + ln] * y2)
+                nr3 = (((nr3 + co[cb + 976 + ln] * y3) + co[cb + 992 + ln] * y4) + co[cb + 1008 + ln] * y5)
+                ni3 = ((((co[cb + 624 + ln] * xi3 + co[cb + 560 + ln] * xr3) + co[cb + 1312 + ln] * y0) + co[cb + 1328 + ln] * y1) + co[cb + 1344 + ln] * y2)
+                ni3 = (((ni3 + co[cb + 1360 + ln] * y3) + co[cb + 1376 + ln] * y4) + co[cb + 1392 + ln] * y5)
                 st[xb + 0 + ln] = nr0
                 st[xb + 64 + ln] = ni0
                 st[xb + 16 + ln] = nr1
@@ -72,106 +72,6 @@ def lane_pass_s4_m6_q2_j2_w0(y, co, st, meas, weights, nb, i0, frac, sos, h,
                 st[xb + 96 + ln] = ni2
                 st[xb + 48 + ln] = nr3
                 st[xb + 112 + ln] = ni3
-
-
-def lane_pass_s8_m6_q2_j2_w0(y, co, st, meas, weights, nb, i0, frac, sos, h,
-        wst, fbuf):
-    """S=8, m=6, Q=2, q2=2, 0 low-pass sections (generated)."""
-    n = y.shape[0]
-    w0 = weights[0]
-    w1 = weights[1]
-    for k in range(n):
-        y0 = y[k, 0]
-        y1 = y[k, 1]
-        y2 = y[k, 2]
-        y3 = y[k, 3]
-        y4 = y[k, 4]
-        y5 = y[k, 5]
-        m0 = meas[k, 0]
-        m1 = meas[k, 1]
-        for b in range(nb):
-            cb = b * 2496
-            xb = b * 288
-            for ln in range(16):
-                xr0 = st[xb + 0 + ln]
-                xi0 = st[xb + 128 + ln]
-                xr1 = st[xb + 16 + ln]
-                xi1 = st[xb + 144 + ln]
-                xr2 = st[xb + 32 + ln]
-                xi2 = st[xb + 160 + ln]
-                xr3 = st[xb + 48 + ln]
-                xi3 = st[xb + 176 + ln]
-                xr4 = st[xb + 64 + ln]
-                xi4 = st[xb + 192 + ln]
-                xr5 = st[xb + 80 + ln]
-                xi5 = st[xb + 208 + ln]
-                xr6 = st[xb + 96 + ln]
-                xi6 = st[xb + 224 + ln]
-                xr7 = st[xb + 112 + ln]
-                xi7 = st[xb + 240 + ln]
-                o0 = (((0.0 + co[cb + 0 + ln] * y0) + co[cb + 32 + ln] * y1) + co[cb + 64 + ln] * y2)
-                o0 = (((o0 + co[cb + 96 + ln] * y3) + co[cb + 128 + ln] * y4) + co[cb + 160 + ln] * y5)
-                o0 = ((o0 + (co[cb + 192 + ln] * xr0 - co[cb + 448 + ln] * xi0)) + (co[cb + 224 + ln] * xr1 - co[cb + 480 + ln] * xi1))
-                o0 = ((o0 + (co[cb + 256 + ln] * xr2 - co[cb + 512 + ln] * xi2)) + (co[cb + 288 + ln] * xr3 - co[cb + 544 + ln] * xi3))
-                o0 = ((o0 + (co[cb + 320 + ln] * xr4 - co[cb + 576 + ln] * xi4)) + (co[cb + 352 + ln] * xr5 - co[cb + 608 + ln] * xi5))
-                o0 = ((o0 + (co[cb + 384 + ln] * xr6 - co[cb + 640 + ln] * xi6)) + (co[cb + 416 + ln] * xr7 - co[cb + 672 + ln] * xi7))
-                o1 = (((0.0 + co[cb + 16 + ln] * y0) + co[cb + 48 + ln] * y1) + co[cb + 80 + ln] * y2)
-                o1 = (((o1 + co[cb + 112 + ln] * y3) + co[cb + 144 + ln] * y4) + co[cb + 176 + ln] * y5)
-                o1 = ((o1 + (co[cb + 208 + ln] * xr0 - co[cb + 464 + ln] * xi0)) + (co[cb + 240 + ln] * xr1 - co[cb + 496 + ln] * xi1))
-                o1 = ((o1 + (co[cb + 272 + ln] * xr2 - co[cb + 528 + ln] * xi2)) + (co[cb + 304 + ln] * xr3 - co[cb + 560 + ln] * xi3))
-                o1 = ((o1 + (co[cb + 336 + ln] * xr4 - co[cb + 592 + ln] * xi4)) + (co[cb + 368 + ln] * xr5 - co[cb + 624 + ln] * xi5))
-                o1 = ((o1 + (co[cb + 400 + ln] * xr6 - co[cb + 656 + ln] * xi6)) + (co[cb + 432 + ln] * xr7 - co[cb + 688 + ln] * xi7))
-                e0 = o0 - m0
-                e1 = o1 - m1
-                st[xb + 256 + ln] = ((st[xb + 256 + ln] + w0 * e0 * e0) + w1 * e1 * e1)
-                nr0 = ((((co[cb + 704 + ln] * xr0 - co[cb + 832 + ln] * xi0) + co[cb + 960 + ln] * y0) + co[cb + 976 + ln] * y1) + co[cb + 992 + ln] * y2)
-                nr0 = (((nr0 + co[cb + 1008 + ln] * y3) + co[cb + 1024 + ln] * y4) + co[cb + 1040 + ln] * y5)
-                ni0 = ((((co[cb + 704 + ln] * xi0 + co[cb + 832 + ln] * xr0) + co[cb + 1728 + ln] * y0) + co[cb + 1744 + ln] * y1) + co[cb + 1760 + ln] * y2)
-                ni0 = (((ni0 + co[cb + 1776 + ln] * y3) + co[cb + 1792 + ln] * y4) + co[cb + 1808 + ln] * y5)
-                nr1 = ((((co[cb + 720 + ln] * xr1 - co[cb + 848 + ln] * xi1) + co[cb + 1056 + ln] * y0) + co[cb + 1072 + ln] * y1) + co[cb + 1088 + ln] * y2)
-                nr1 = (((nr1 + co[cb + 1104 + ln] * y3) + co[cb + 1120 + ln] * y4) + co[cb + 1136 + ln] * y5)
-                ni1 = ((((co[cb + 720 + ln] * xi1 + co[cb + 848 + ln] * xr1) + co[cb + 1824 + ln] * y0) + co[cb + 1840 + ln] * y1) + co[cb + 1856 + ln] * y2)
-                ni1 = (((ni1 + co[cb + 1872 + ln] * y3) + co[cb + 1888 + ln] * y4) + co[cb + 1904 + ln] * y5)
-                nr2 = ((((co[cb + 736 + ln] * xr2 - co[cb + 864 + ln] * xi2) + co[cb + 1152 + ln] * y0) + co[cb + 1168 + ln] * y1) + co[cb + 1184 + ln] * y2)
-                nr2 = (((nr2 + co[cb + 1200 + ln] * y3) + co[cb + 1216 + ln] * y4) + co[cb + 1232 + ln] * y5)
-                ni2 = ((((co[cb + 736 + ln] * xi2 + co[cb + 864 + ln] * xr2) + co[cb + 1920 + ln] * y0) + co[cb + 1936 + ln] * y1) + co[cb + 1952 + ln] * y2)
-                ni2 = (((ni2 + co[cb + 1968 + ln] * y3) + co[cb + 1984 + ln] * y4) + co[cb + 2000 + ln] * y5)
-                nr3 = ((((co[cb + 752 + ln] * xr3 - co[cb + 880 + ln] * xi3) + co[cb + 1248 + ln] * y0) + co[cb + 1264 + ln] * y1) + co[cb + 1280 + ln] * y2)
-                nr3 = (((nr3 + co[cb + 1296 + ln] * y3) + co[cb + 1312 + ln] * y4) + co[cb + 1328 + ln] * y5)
-                ni3 = ((((co[cb + 752 + ln] * xi3 + co[cb + 880 + ln] * xr3) + co[cb + 2016 + ln] * y0) + co[cb + 2032 + ln] * y1) + co[cb + 2048 + ln] * y2)
-                ni3 = (((ni3 + co[cb + 2064 + ln] * y3) + co[cb + 2080 + ln] * y4) + co[cb + 2096 + ln] * y5)
-                nr4 = ((((co[cb + 768 + ln] * xr4 - co[cb + 896 + ln] * xi4) + co[cb + 1344 + ln] * y0) + co[cb + 1360 + ln] * y1) + co[cb + 1376 + ln] * y2)
-                nr4 = (((nr4 + co[cb + 1392 + ln] * y3) + co[cb + 1408 + ln] * y4) + co[cb + 1424 + ln] * y5)
-                ni4 = ((((co[cb + 768 + ln] * xi4 + co[cb + 896 + ln] * xr4) + co[cb + 2112 + ln] * y0) + co[cb + 2128 + ln] * y1) + co[cb + 2144 + ln] * y2)
-                ni4 = (((ni4 + co[cb + 2160 + ln] * y3) + co[cb + 2176 + ln] * y4) + co[cb + 2192 + ln] * y5)
-                nr5 = ((((co[cb + 784 + ln] * xr5 - co[cb + 912 + ln] * xi5) + co[cb + 1440 + ln] * y0) + co[cb + 1456 + ln] * y1) + co[cb + 1472 + ln] * y2)
-                nr5 = (((nr5 + co[cb + 1488 + ln] * y3) + co[cb + 1504 + ln] * y4) + co[cb + 1520 + ln] * y5)
-                ni5 = ((((co[cb + 784 + ln] * xi5 + co[cb + 912 + ln] * xr5) + co[cb + 2208 + ln] * y0) + co[cb + 2224 + ln] * y1) + co[cb + 2240 + ln] * y2)
-                ni5 = (((ni5 + co[cb + 2256 + ln] * y3) + co[cb + 2272 + ln] * y4) + co[cb + 2288 + ln] * y5)
-                nr6 = ((((co[cb + 800 + ln] * xr6 - co[cb + 928 + ln] * xi6) + co[cb + 1536 + ln] * y0) + co[cb + 1552 + ln] * y1) + co[cb + 1568 + ln] * y2)
-                nr6 = (((nr6 + co[cb + 1584 + ln] * y3) + co[cb + 1600 + ln] * y4) + co[cb + 1616 + ln] * y5)
-                ni6 = ((((co[cb + 800 + ln] * xi6 + co[cb + 928 + ln] * xr6) + co[cb + 2304 + ln] * y0) + co[cb + 2320 + ln] * y1) + co[cb + 2336 + ln] * y2)
-                ni6 = (((ni6 + co[cb + 2352 + ln] * y3) + co[cb + 2368 + ln] * y4) + co[cb + 2384 + ln] * y5)
-                nr7 = ((((co[cb + 816 + ln] * xr7 - co[cb + 944 + ln] * xi7) + co[cb + 1632 + ln] * y0) + co[cb + 1648 + ln] * y1) + co[cb + 1664 + ln] * y2)
-                nr7 = (((nr7 + co[cb + 1680 + ln] * y3) + co[cb + 1696 + ln] * y4) + co[cb + 1712 + ln] * y5)
-                ni7 = ((((co[cb + 816 + ln] * xi7 + co[cb + 944 + ln] * xr7) + co[cb + 2400 + ln] * y0) + co[cb + 2416 + ln] * y1) + co[cb + 2432 + ln] * y2)
-                ni7 = (((ni7 + co[cb + 2448 + ln] * y3) + co[cb + 2464 + ln] * y4) + co[cb + 2480 + ln] * y5)
-                st[xb + 0 + ln] = nr0
-                st[xb + 128 + ln] = ni0
-                st[xb + 16 + ln] = nr1
-                st[xb + 144 + ln] = ni1
-                st[xb + 32 + ln] = nr2
-                st[xb + 160 + ln] = ni2
-                st[xb + 48 + ln] = nr3
-                st[xb + 176 + ln] = ni3
-                st[xb + 64 + ln] = nr4
-                st[xb + 192 + ln] = ni4
-                st[xb + 80 + ln] = nr5
-                st[xb + 208 + ln] = ni5
-                st[xb + 96 + ln] = nr6
-                st[xb + 224 + ln] = ni6
-                st[xb + 112 + ln] = nr7
-                st[xb + 240 + ln] = ni7
 
 
 def lane_pass_s4_m6_q4_j2_w2(y, co, st, meas, weights, nb, i0, frac, sos, h,
@@ -195,7 +95,7 @@ def lane_pass_s4_m6_q4_j2_w2(y, co, st, meas, weights, nb, i0, frac, sos, h,
         m0 = meas[k, 0]
         m1 = meas[k, 1]
         for b in range(nb):
-            cb = b * 1792
+            cb = b * 1856
             xb = b * 176
             for ln in range(16):
                 xr0 = st[xb + 0 + ln]
@@ -227,22 +127,22 @@ def lane_pass_s4_m6_q4_j2_w2(y, co, st, meas, weights, nb, i0, frac, sos, h,
                 st[xb + 128 + ln] = ((st[xb + 128 + ln] + w0 * e0 * e0) + w1 * e1 * e1)
                 st[xb + 144 + ln] = o2
                 st[xb + 160 + ln] = o3
-                nr0 = ((((co[cb + 896 + ln] * xr0 - co[cb + 960 + ln] * xi0) + co[cb + 1024 + ln] * y0) + co[cb + 1040 + ln] * y1) + co[cb + 1056 + ln] * y2)
-                nr0 = (((nr0 + co[cb + 1072 + ln] * y3) + co[cb + 1088 + ln] * y4) + co[cb + 1104 + ln] * y5)
-                ni0 = ((((co[cb + 896 + ln] * xi0 + co[cb + 960 + ln] * xr0) + co[cb + 1408 + ln] * y0) + co[cb + 1424 + ln] * y1) + co[cb + 1440 + ln] * y2)
-                ni0 = (((ni0 + co[cb + 1456 + ln] * y3) + co[cb + 1472 + ln] * y4) + co[cb + 1488 + ln] * y5)
-                nr1 = ((((co[cb + 912 + ln] * xr1 - co[cb + 976 + ln] * xi1) + co[cb + 1120 + ln] * y0) + co[cb + 1136 + ln] * y1) + co[cb + 1152 + ln] * y2)
-                nr1 = (((nr1 + co[cb + 1168 + ln] * y3) + co[cb + 1184 + ln] * y4) + co[cb + 1200 + ln] * y5)
-                ni1 = ((((co[cb + 912 + ln] * xi1 + co[cb + 976 + ln] * xr1) + co[cb + 1504 + ln] * y0) + co[cb + 1520 + ln] * y1) + co[cb + 1536 + ln] * y2)
-                ni1 = (((ni1 + co[cb + 1552 + ln] * y3) + co[cb + 1568 + ln] * y4) + co[cb + 1584 + ln] * y5)
-                nr2 = ((((co[cb + 928 + ln] * xr2 - co[cb + 992 + ln] * xi2) + co[cb + 1216 + ln] * y0) + co[cb + 1232 + ln] * y1) + co[cb + 1248 + ln] * y2)
-                nr2 = (((nr2 + co[cb + 1264 + ln] * y3) + co[cb + 1280 + ln] * y4) + co[cb + 1296 + ln] * y5)
-                ni2 = ((((co[cb + 928 + ln] * xi2 + co[cb + 992 + ln] * xr2) + co[cb + 1600 + ln] * y0) + co[cb + 1616 + ln] * y1) + co[cb + 1632 + ln] * y2)
-                ni2 = (((ni2 + co[cb + 1648 + ln] * y3) + co[cb + 1664 + ln] * y4) + co[cb + 1680 + ln] * y5)
-                nr3 = ((((co[cb + 944 + ln] * xr3 - co[cb + 1008 + ln] * xi3) + co[cb + 1312 + ln] * y0) + co[cb + 1328 + ln] * y1) + co[cb + 1344 + ln] * y2)
-                nr3 = (((nr3 + co[cb + 1360 + ln] * y3) + co[cb + 1376 + ln] * y4) + co[cb + 1392 + ln] * y5)
-                ni3 = ((((co[cb + 944 + ln] * xi3 + co[cb + 1008 + ln] * xr3) + co[cb + 1696 + ln] * y0) + co[cb + 1712 + ln] * y1) + co[cb + 1728 + ln] * y2)
-                ni3 = (((ni3 + co[cb + 1744 + ln] * y3) + co[cb + 1760 + ln] * y4) + co[cb + 1776 + ln] * y5)
+                nr0 = ((((co[cb + 896 + ln] * xr0 - co[cb + 960 + ln] * xi0) + co[cb + 1088 + ln] * y0) + co[cb + 1104 + ln] * y1) + co[cb + 1120 + ln] * y2)
+                nr0 = (((nr0 + co[cb + 1136 + ln] * y3) + co[cb + 1152 + ln] * y4) + co[cb + 1168 + ln] * y5)
+                ni0 = ((((co[cb + 1024 + ln] * xi0 + co[cb + 960 + ln] * xr0) + co[cb + 1472 + ln] * y0) + co[cb + 1488 + ln] * y1) + co[cb + 1504 + ln] * y2)
+                ni0 = (((ni0 + co[cb + 1520 + ln] * y3) + co[cb + 1536 + ln] * y4) + co[cb + 1552 + ln] * y5)
+                nr1 = ((((co[cb + 912 + ln] * xr1 - co[cb + 976 + ln] * xi1) + co[cb + 1184 + ln] * y0) + co[cb + 1200 + ln] * y1) + co[cb + 1216 + ln] * y2)
+                nr1 = (((nr1 + co[cb + 1232 + ln] * y3) + co[cb + 1248 + ln] * y4) + co[cb + 1264 + ln] * y5)
+                ni1 = ((((co[cb + 1040 + ln] * xi1 + co[cb + 976 + ln] * xr1) + co[cb + 1568 + ln] * y0) + co[cb + 1584 + ln] * y1) + co[cb + 1600 + ln] * y2)
+                ni1 = (((ni1 + co[cb + 1616 + ln] * y3) + co[cb + 1632 + ln] * y4) + co[cb + 1648 + ln] * y5)
+                nr2 = ((((co[cb + 928 + ln] * xr2 - co[cb + 992 + ln] * xi2) + co[cb + 1280 + ln] * y0) + co[cb + 1296 + ln] * y1) + co[cb + 1312 + ln] * y2)
+                nr2 = (((nr2 + co[cb + 1328 + ln] * y3) + co[cb + 1344 + ln] * y4) + co[cb + 1360 + ln] * y5)
+                ni2 = ((((co[cb + 1056 + ln] * xi2 + co[cb + 992 + ln] * xr2) + co[cb + 1664 + ln] * y0) + co[cb + 1680 + ln] * y1) + co[cb + 1696 + ln] * y2)
+                ni2 = (((ni2 + co[cb + 1712 + ln] * y3) + co[cb + 1728 + ln] * y4) + co[cb + 1744 + ln] * y5)
+                nr3 = ((((co[cb + 944 + ln] * xr3 - co[cb + 1008 + ln] * xi3) + co[cb + 1376 + ln] * y0) + co[cb + 1392 + ln] * y1) + co[cb + 1408 + ln] * y2)
+                nr3 = (((nr3 + co[cb + 1424 + ln] * y3) + co[cb + 1440 + ln] * y4) + co[cb + 1456 + ln] * y5)
+                ni3 = ((((co[cb + 1072 + ln] * xi3 + co[cb + 1008 + ln] * xr3) + co[cb + 1760 + ln] * y0) + co[cb + 1776 + ln] * y1) + co[cb + 1792 + ln] * y2)
+                ni3 = (((ni3 + co[cb + 1808 + ln] * y3) + co[cb + 1824 + ln] * y4) + co[cb + 1840 + ln] * y5)
                 st[xb + 0 + ln] = nr0
                 st[xb + 64 + ln] = ni0
                 st[xb + 16 + ln] = nr1
@@ -284,155 +184,3 @@ def lane_pass_s4_m6_q4_j2_w2(y, co, st, meas, weights, nb, i0, frac, sos, h,
             for ln in range(16):
                 fbuf[fb + ln] = st[xb + 144 + ln]
                 wst[wb + 0 + ln] = st[xb + 160 + ln]
-
-
-def lane_pass_s8_m6_q4_j2_w2(y, co, st, meas, weights, nb, i0, frac, sos, h,
-        wst, fbuf):
-    """S=8, m=6, Q=4, q2=2, 2 low-pass sections (generated)."""
-    n = y.shape[0]
-    w0 = weights[0]
-    w1 = weights[1]
-    n_ov = h.size
-    ring = i0 + 2
-    gw = 1.0 - frac
-    s00, s01, s02, s04, s05 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
-    s10, s11, s12, s14, s15 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
-    for k in range(n):
-        y0 = y[k, 0]
-        y1 = y[k, 1]
-        y2 = y[k, 2]
-        y3 = y[k, 3]
-        y4 = y[k, 4]
-        y5 = y[k, 5]
-        m0 = meas[k, 0]
-        m1 = meas[k, 1]
-        for b in range(nb):
-            cb = b * 3200
-            xb = b * 304
-            for ln in range(16):
-                xr0 = st[xb + 0 + ln]
-                xi0 = st[xb + 128 + ln]
-                xr1 = st[xb + 16 + ln]
-                xi1 = st[xb + 144 + ln]
-                xr2 = st[xb + 32 + ln]
-                xi2 = st[xb + 160 + ln]
-                xr3 = st[xb + 48 + ln]
-                xi3 = st[xb + 176 + ln]
-                xr4 = st[xb + 64 + ln]
-                xi4 = st[xb + 192 + ln]
-                xr5 = st[xb + 80 + ln]
-                xi5 = st[xb + 208 + ln]
-                xr6 = st[xb + 96 + ln]
-                xi6 = st[xb + 224 + ln]
-                xr7 = st[xb + 112 + ln]
-                xi7 = st[xb + 240 + ln]
-                o0 = (((0.0 + co[cb + 0 + ln] * y0) + co[cb + 64 + ln] * y1) + co[cb + 128 + ln] * y2)
-                o0 = (((o0 + co[cb + 192 + ln] * y3) + co[cb + 256 + ln] * y4) + co[cb + 320 + ln] * y5)
-                o0 = ((o0 + (co[cb + 384 + ln] * xr0 - co[cb + 896 + ln] * xi0)) + (co[cb + 448 + ln] * xr1 - co[cb + 960 + ln] * xi1))
-                o0 = ((o0 + (co[cb + 512 + ln] * xr2 - co[cb + 1024 + ln] * xi2)) + (co[cb + 576 + ln] * xr3 - co[cb + 1088 + ln] * xi3))
-                o0 = ((o0 + (co[cb + 640 + ln] * xr4 - co[cb + 1152 + ln] * xi4)) + (co[cb + 704 + ln] * xr5 - co[cb + 1216 + ln] * xi5))
-                o0 = ((o0 + (co[cb + 768 + ln] * xr6 - co[cb + 1280 + ln] * xi6)) + (co[cb + 832 + ln] * xr7 - co[cb + 1344 + ln] * xi7))
-                o1 = (((0.0 + co[cb + 16 + ln] * y0) + co[cb + 80 + ln] * y1) + co[cb + 144 + ln] * y2)
-                o1 = (((o1 + co[cb + 208 + ln] * y3) + co[cb + 272 + ln] * y4) + co[cb + 336 + ln] * y5)
-                o1 = ((o1 + (co[cb + 400 + ln] * xr0 - co[cb + 912 + ln] * xi0)) + (co[cb + 464 + ln] * xr1 - co[cb + 976 + ln] * xi1))
-                o1 = ((o1 + (co[cb + 528 + ln] * xr2 - co[cb + 1040 + ln] * xi2)) + (co[cb + 592 + ln] * xr3 - co[cb + 1104 + ln] * xi3))
-                o1 = ((o1 + (co[cb + 656 + ln] * xr4 - co[cb + 1168 + ln] * xi4)) + (co[cb + 720 + ln] * xr5 - co[cb + 1232 + ln] * xi5))
-                o1 = ((o1 + (co[cb + 784 + ln] * xr6 - co[cb + 1296 + ln] * xi6)) + (co[cb + 848 + ln] * xr7 - co[cb + 1360 + ln] * xi7))
-                o2 = (((0.0 + co[cb + 32 + ln] * y0) + co[cb + 96 + ln] * y1) + co[cb + 160 + ln] * y2)
-                o2 = (((o2 + co[cb + 224 + ln] * y3) + co[cb + 288 + ln] * y4) + co[cb + 352 + ln] * y5)
-                o2 = ((o2 + (co[cb + 416 + ln] * xr0 - co[cb + 928 + ln] * xi0)) + (co[cb + 480 + ln] * xr1 - co[cb + 992 + ln] * xi1))
-                o2 = ((o2 + (co[cb + 544 + ln] * xr2 - co[cb + 1056 + ln] * xi2)) + (co[cb + 608 + ln] * xr3 - co[cb + 1120 + ln] * xi3))
-                o2 = ((o2 + (co[cb + 672 + ln] * xr4 - co[cb + 1184 + ln] * xi4)) + (co[cb + 736 + ln] * xr5 - co[cb + 1248 + ln] * xi5))
-                o2 = ((o2 + (co[cb + 800 + ln] * xr6 - co[cb + 1312 + ln] * xi6)) + (co[cb + 864 + ln] * xr7 - co[cb + 1376 + ln] * xi7))
-                o3 = (((0.0 + co[cb + 48 + ln] * y0) + co[cb + 112 + ln] * y1) + co[cb + 176 + ln] * y2)
-                o3 = (((o3 + co[cb + 240 + ln] * y3) + co[cb + 304 + ln] * y4) + co[cb + 368 + ln] * y5)
-                o3 = ((o3 + (co[cb + 432 + ln] * xr0 - co[cb + 944 + ln] * xi0)) + (co[cb + 496 + ln] * xr1 - co[cb + 1008 + ln] * xi1))
-                o3 = ((o3 + (co[cb + 560 + ln] * xr2 - co[cb + 1072 + ln] * xi2)) + (co[cb + 624 + ln] * xr3 - co[cb + 1136 + ln] * xi3))
-                o3 = ((o3 + (co[cb + 688 + ln] * xr4 - co[cb + 1200 + ln] * xi4)) + (co[cb + 752 + ln] * xr5 - co[cb + 1264 + ln] * xi5))
-                o3 = ((o3 + (co[cb + 816 + ln] * xr6 - co[cb + 1328 + ln] * xi6)) + (co[cb + 880 + ln] * xr7 - co[cb + 1392 + ln] * xi7))
-                e0 = o0 - m0
-                e1 = o1 - m1
-                st[xb + 256 + ln] = ((st[xb + 256 + ln] + w0 * e0 * e0) + w1 * e1 * e1)
-                st[xb + 272 + ln] = o2
-                st[xb + 288 + ln] = o3
-                nr0 = ((((co[cb + 1408 + ln] * xr0 - co[cb + 1536 + ln] * xi0) + co[cb + 1664 + ln] * y0) + co[cb + 1680 + ln] * y1) + co[cb + 1696 + ln] * y2)
-                nr0 = (((nr0 + co[cb + 1712 + ln] * y3) + co[cb + 1728 + ln] * y4) + co[cb + 1744 + ln] * y5)
-                ni0 = ((((co[cb + 1408 + ln] * xi0 + co[cb + 1536 + ln] * xr0) + co[cb + 2432 + ln] * y0) + co[cb + 2448 + ln] * y1) + co[cb + 2464 + ln] * y2)
-                ni0 = (((ni0 + co[cb + 2480 + ln] * y3) + co[cb + 2496 + ln] * y4) + co[cb + 2512 + ln] * y5)
-                nr1 = ((((co[cb + 1424 + ln] * xr1 - co[cb + 1552 + ln] * xi1) + co[cb + 1760 + ln] * y0) + co[cb + 1776 + ln] * y1) + co[cb + 1792 + ln] * y2)
-                nr1 = (((nr1 + co[cb + 1808 + ln] * y3) + co[cb + 1824 + ln] * y4) + co[cb + 1840 + ln] * y5)
-                ni1 = ((((co[cb + 1424 + ln] * xi1 + co[cb + 1552 + ln] * xr1) + co[cb + 2528 + ln] * y0) + co[cb + 2544 + ln] * y1) + co[cb + 2560 + ln] * y2)
-                ni1 = (((ni1 + co[cb + 2576 + ln] * y3) + co[cb + 2592 + ln] * y4) + co[cb + 2608 + ln] * y5)
-                nr2 = ((((co[cb + 1440 + ln] * xr2 - co[cb + 1568 + ln] * xi2) + co[cb + 1856 + ln] * y0) + co[cb + 1872 + ln] * y1) + co[cb + 1888 + ln] * y2)
-                nr2 = (((nr2 + co[cb + 1904 + ln] * y3) + co[cb + 1920 + ln] * y4) + co[cb + 1936 + ln] * y5)
-                ni2 = ((((co[cb + 1440 + ln] * xi2 + co[cb + 1568 + ln] * xr2) + co[cb + 2624 + ln] * y0) + co[cb + 2640 + ln] * y1) + co[cb + 2656 + ln] * y2)
-                ni2 = (((ni2 + co[cb + 2672 + ln] * y3) + co[cb + 2688 + ln] * y4) + co[cb + 2704 + ln] * y5)
-                nr3 = ((((co[cb + 1456 + ln] * xr3 - co[cb + 1584 + ln] * xi3) + co[cb + 1952 + ln] * y0) + co[cb + 1968 + ln] * y1) + co[cb + 1984 + ln] * y2)
-                nr3 = (((nr3 + co[cb + 2000 + ln] * y3) + co[cb + 2016 + ln] * y4) + co[cb + 2032 + ln] * y5)
-                ni3 = ((((co[cb + 1456 + ln] * xi3 + co[cb + 1584 + ln] * xr3) + co[cb + 2720 + ln] * y0) + co[cb + 2736 + ln] * y1) + co[cb + 2752 + ln] * y2)
-                ni3 = (((ni3 + co[cb + 2768 + ln] * y3) + co[cb + 2784 + ln] * y4) + co[cb + 2800 + ln] * y5)
-                nr4 = ((((co[cb + 1472 + ln] * xr4 - co[cb + 1600 + ln] * xi4) + co[cb + 2048 + ln] * y0) + co[cb + 2064 + ln] * y1) + co[cb + 2080 + ln] * y2)
-                nr4 = (((nr4 + co[cb + 2096 + ln] * y3) + co[cb + 2112 + ln] * y4) + co[cb + 2128 + ln] * y5)
-                ni4 = ((((co[cb + 1472 + ln] * xi4 + co[cb + 1600 + ln] * xr4) + co[cb + 2816 + ln] * y0) + co[cb + 2832 + ln] * y1) + co[cb + 2848 + ln] * y2)
-                ni4 = (((ni4 + co[cb + 2864 + ln] * y3) + co[cb + 2880 + ln] * y4) + co[cb + 2896 + ln] * y5)
-                nr5 = ((((co[cb + 1488 + ln] * xr5 - co[cb + 1616 + ln] * xi5) + co[cb + 2144 + ln] * y0) + co[cb + 2160 + ln] * y1) + co[cb + 2176 + ln] * y2)
-                nr5 = (((nr5 + co[cb + 2192 + ln] * y3) + co[cb + 2208 + ln] * y4) + co[cb + 2224 + ln] * y5)
-                ni5 = ((((co[cb + 1488 + ln] * xi5 + co[cb + 1616 + ln] * xr5) + co[cb + 2912 + ln] * y0) + co[cb + 2928 + ln] * y1) + co[cb + 2944 + ln] * y2)
-                ni5 = (((ni5 + co[cb + 2960 + ln] * y3) + co[cb + 2976 + ln] * y4) + co[cb + 2992 + ln] * y5)
-                nr6 = ((((co[cb + 1504 + ln] * xr6 - co[cb + 1632 + ln] * xi6) + co[cb + 2240 + ln] * y0) + co[cb + 2256 + ln] * y1) + co[cb + 2272 + ln] * y2)
-                nr6 = (((nr6 + co[cb + 2288 + ln] * y3) + co[cb + 2304 + ln] * y4) + co[cb + 2320 + ln] * y5)
-                ni6 = ((((co[cb + 1504 + ln] * xi6 + co[cb + 1632 + ln] * xr6) + co[cb + 3008 + ln] * y0) + co[cb + 3024 + ln] * y1) + co[cb + 3040 + ln] * y2)
-                ni6 = (((ni6 + co[cb + 3056 + ln] * y3) + co[cb + 3072 + ln] * y4) + co[cb + 3088 + ln] * y5)
-                nr7 = ((((co[cb + 1520 + ln] * xr7 - co[cb + 1648 + ln] * xi7) + co[cb + 2336 + ln] * y0) + co[cb + 2352 + ln] * y1) + co[cb + 2368 + ln] * y2)
-                nr7 = (((nr7 + co[cb + 2384 + ln] * y3) + co[cb + 2400 + ln] * y4) + co[cb + 2416 + ln] * y5)
-                ni7 = ((((co[cb + 1520 + ln] * xi7 + co[cb + 1648 + ln] * xr7) + co[cb + 3104 + ln] * y0) + co[cb + 3120 + ln] * y1) + co[cb + 3136 + ln] * y2)
-                ni7 = (((ni7 + co[cb + 3152 + ln] * y3) + co[cb + 3168 + ln] * y4) + co[cb + 3184 + ln] * y5)
-                st[xb + 0 + ln] = nr0
-                st[xb + 128 + ln] = ni0
-                st[xb + 16 + ln] = nr1
-                st[xb + 144 + ln] = ni1
-                st[xb + 32 + ln] = nr2
-                st[xb + 160 + ln] = ni2
-                st[xb + 48 + ln] = nr3
-                st[xb + 176 + ln] = ni3
-                st[xb + 64 + ln] = nr4
-                st[xb + 192 + ln] = ni4
-                st[xb + 80 + ln] = nr5
-                st[xb + 208 + ln] = ni5
-                st[xb + 96 + ln] = nr6
-                st[xb + 224 + ln] = ni6
-                st[xb + 112 + ln] = nr7
-                st[xb + 240 + ln] = ni7
-        kk = k - i0 - 1
-        if kk >= 0 and kk < n_ov:
-            slot = kk % ring
-            hk = h[kk]
-            first = kk == 0
-            for b in range(nb):
-                xb = b * 304
-                wb = b * 144
-                fb = (slot * nb + b) * 16
-                for ln in range(16):
-                    xw = fbuf[fb + ln] - (gw * wst[wb + 0 + ln] + frac * st[xb + 288 + ln])
-                    e0 = xw if first else wst[wb + 16 + ln]
-                    wst[wb + 16 + ln] = e0
-                    wst[wb + 32 + ln] += xw
-                    xw -= e0
-                    yv = s00 * xw + wst[wb + 80 + ln]
-                    wst[wb + 80 + ln] = s01 * xw - s04 * yv + wst[wb + 112 + ln]
-                    wst[wb + 112 + ln] = s02 * xw - s05 * yv
-                    xw = yv
-                    yv = s10 * xw + wst[wb + 96 + ln]
-                    wst[wb + 96 + ln] = s11 * xw - s14 * yv + wst[wb + 128 + ln]
-                    wst[wb + 128 + ln] = s12 * xw - s15 * yv
-                    xw = yv
-                    wst[wb + 48 + ln] += xw * xw
-                    wst[wb + 64 + ln] += xw * hk
-        ws = k % ring
-        for b in range(nb):
-            xb = b * 304
-            wb = b * 144
-            fb = (ws * nb + b) * 16
-            for ln in range(16):
-                fbuf[fb + ln] = st[xb + 272 + ln]
-                wst[wb + 0 + ln] = st[xb + 288 + ln]

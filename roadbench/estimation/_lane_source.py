@@ -2,14 +2,20 @@
 
 ``_kernels._modal_pass_py`` loops over modes, outputs and channels of any size; its
 per-sample state and output sums go through memory between those loops. For the shapes
-the objectives evaluate millions of times (6 MVE channels, 2 objective outputs, the
-modes padded to 4 or 8, J1/J2 alone or J1W with a 2-section low-pass) this module
-writes the same pass with every loop over modes, outputs and channels unrolled, so that
-the only loop inside a time step is over a block of 16 candidates (``LANES``): LLVM
-then vectorises that loop whole and keeps a candidate's modal state and outputs in
-registers for the step (measured: 1.6x the generic kernel's speed on a population of
-25 padded to 32). The arithmetic is the generic kernel's (the same sums in the same
-order; fastmath as there), so the two agree to round-off (tests).
+the objectives evaluate millions of times (6 MVE channels, 2 objective outputs, J1/J2
+alone or J1W with a 2-section low-pass) this module writes the same pass with every loop
+over slots, outputs and channels unrolled, so that the only loop inside a time step is
+over a block of 16 candidates (``LANES``): LLVM then vectorises that loop whole and keeps
+a candidate's modal state and outputs in registers for the step.
+
+A slot holds one complex mode of the steady filter (a pole pair, ``xi`` its real and
+imaginary part) or two real modes (one in each part):
+``xr' = LR xr - LI xi + UR y``, ``xi' = LD xi + LI xr + UI y``, with ``LD = LR`` for a
+complex mode and ``LI = 0`` for two real ones; a candidate's output takes
+``CR xr - CI xi`` of each slot. An 8-state filter fills exactly 4 slots whatever its
+number of real poles (the generic kernel needs up to 8: the low-noise filters of ideal
+sensors have 4-6 real poles). Same sums as the generic kernel in the same order (fastmath
+as there), so the two agree to round-off (tests).
 
 Run ``python -m roadbench.estimation._lane_source`` after changing this file; a test
 checks that the committed ``_lane_kernels.py`` is what :func:`render` writes.
@@ -22,9 +28,13 @@ from pathlib import Path
 #: Candidates per block: the vectorised loop's trip count (LLVM vectorises a loop that
 #: needs run-time alias checks only from 16 iterations on).
 LANES = 16
-#: (modes S, MVE channels m, outputs Q, objective outputs q2, low-pass sections or 0
+#: (slots S, MVE channels m, outputs Q, objective outputs q2, low-pass sections or 0
 #: for no wheelbase energy) of the generated kernels.
-VARIANTS = ((4, 6, 2, 2, 0), (8, 6, 2, 2, 0), (4, 6, 4, 2, 2), (8, 6, 4, 2, 2))
+VARIANTS = ((4, 6, 2, 2, 0), (4, 6, 4, 2, 2))
+#: With more slots than this the step is two loops over the block, outputs then modes:
+#: one loop with 8 slots and the wheelbase outputs needs more run-time alias checks
+#: than LLVM allows, and runs unvectorised (measured: 2.2x slower than the generic pass).
+SPLIT_ABOVE = 4
 
 
 def kernel_name(S: int, m: int, Q: int, q2: int, ns: int) -> str:
@@ -35,16 +45,18 @@ def kernel_name(S: int, m: int, Q: int, q2: int, ns: int) -> str:
 def layout(S: int, m: int, Q: int, q2: int, ns: int) -> dict[str, int]:
     """Row offsets of the packed arrays (each row ``LANES`` wide, per block):
     coefficients ``DF`` (direct term, row ``j Q + q``), ``CR``/``CI`` (output
-    coefficients, ``s Q + q``), ``LR``/``LI`` (poles, ``s``), ``UR``/``UI`` (modal drive,
-    ``s m + j``), ``NCO`` rows; state ``XR``/``XI`` (modes), ``JJ`` (J1), ``OUT`` (outputs
-    q2.. of the step), ``NST`` rows; wheelbase ``PREV``, ``E0``, ``SE``, ``GG``, ``GH``,
-    ``Z0``, ``Z1`` (ns each), ``NW`` rows."""
+    coefficients, ``s Q + q``), ``LR``/``LI``/``LD`` (the slot's recursion, ``s``: see
+    the module docstring), ``UR``/``UI`` (modal drive, ``s m + j``), ``NCO`` rows; state
+    ``XR``/``XI`` (slots), ``JJ`` (J1), ``OUT`` (outputs q2.. of the step), ``NST`` rows;
+    wheelbase ``PREV``, ``E0``, ``SE``, ``GG``, ``GH``, ``Z0``, ``Z1`` (ns each), ``NW``
+    rows."""
     lay = {"DF": 0}
     lay["CR"] = lay["DF"] + m * Q
     lay["CI"] = lay["CR"] + S * Q
     lay["LR"] = lay["CI"] + S * Q
     lay["LI"] = lay["LR"] + S
-    lay["UR"] = lay["LI"] + S
+    lay["LD"] = lay["LI"] + S
+    lay["UR"] = lay["LD"] + S
     lay["UI"] = lay["UR"] + S * m
     lay["NCO"] = lay["UI"] + S * m
     lay.update(XR=0, XI=S, JJ=2 * S, OUT=2 * S + 1, NST=2 * S + 1 + max(Q - q2, 1))
@@ -127,10 +139,15 @@ def _variant(S: int, m: int, Q: int, q2: int, ns: int) -> list[str]:
     out.append(f"{ind}{jj} = {_sum(jj, [f'w{q} * e{q} * e{q}' for q in range(q2)])}")
     for q in range(q2, Q):
         out.append(f"{ind}{st(lay['OUT'] + q - q2)} = o{q}")
+    if S > SPLIT_ABOVE:  # the modes' update in a loop of its own (a smaller body)
+        out.append(f"            for ln in range({L}):")
+        for s in range(S):
+            out.append(f"{ind}xr{s} = {st(lay['XR'] + s)}")
+            out.append(f"{ind}xi{s} = {st(lay['XI'] + s)}")
     for s in range(S):
-        lr, li = co(lay["LR"] + s), co(lay["LI"] + s)
+        lr, li, ld = co(lay["LR"] + s), co(lay["LI"] + s), co(lay["LD"] + s)
         for part, base in (("r", f"({lr} * xr{s} - {li} * xi{s})"),
-                           ("i", f"({lr} * xi{s} + {li} * xr{s})")):
+                           ("i", f"({ld} * xi{s} + {li} * xr{s})")):
             u = lay["UR"] if part == "r" else lay["UI"]
             first = True
             for j in range(0, m3, 3):

@@ -26,7 +26,9 @@ recursion of the MVE does not depend on the data, so per candidate it is solved 
    outputs as one real matrix product per candidate. With numba available this pass,
    the start window's z-transforms and the wheelbase term run as compiled kernels
    (``roadbench.estimation._kernels``: time outer, modes x candidates inner, J1 summed
-   on the fly, nothing of size N x modes stored); the numpy path above is the fallback
+   on the fly, nothing of size N x modes stored; for the objectives' usual shapes a
+   generated version with every loop but the one over 16 candidates unrolled,
+   ``roadbench.estimation._lane_source``); the numpy path above is the fallback
    (``ROADBENCH_NUMBA=0``) and the reference they are tested against.
 
 The fast path is *exact* for the MVE with steady gains started at ``(z0*, P_ss)``: it
