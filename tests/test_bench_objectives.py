@@ -140,3 +140,29 @@ def test_reconstruction_loop(benchmark, task, compiled):
     if compiled and ("loop", "False") in _seconds:
         benchmark.extra_info["speedup_vs_numpy"] = (_seconds["loop", "False"]
                                                     / benchmark.stats.stats.min)
+
+
+IDEAL = "w2-A-v10-n0-u8-paper-ideal-s0"  # ideal sensors: steady filters with 4-6 real poles
+
+
+@pytest.mark.skipif(not _kernels.numba_enabled(), reason="numba not available")
+@pytest.mark.parametrize("kernel", ["generic", "generated"])
+def test_real_pole_population(benchmark, tmp_path_factory, kernel, monkeypatch):
+    """J1W on a world-2 scenario whose candidates' filters have real poles, population
+    25: the generic compiled pass (modes padded to 7-8 per candidate) against the
+    generated one (real modes two to a slot: 4 slots), ``speedup_vs_generic`` on the
+    second."""
+    task = make_task(IDEAL, DriveCache(tmp_path_factory.mktemp("bench-ideal")))[0]
+    obj = MVEObjective(task, "J1W")
+    X = _population(obj)
+    if kernel == "generic":
+        monkeypatch.setattr(_kernels, "_lane_variant", lambda *a: None)
+    obj(X)
+    benchmark.group = "objective-J1W-real-poles"
+    benchmark.pedantic(obj, args=(X,), rounds=20, iterations=1, warmup_rounds=2)
+    per_eval = benchmark.stats.stats.min / POPULATION
+    _seconds["ideal", kernel] = per_eval
+    benchmark.extra_info["evaluations_per_s"] = 1.0 / per_eval
+    benchmark.extra_info["median_evaluations_per_s"] = POPULATION / benchmark.stats.stats.median
+    if kernel == "generated" and ("ideal", "generic") in _seconds:
+        benchmark.extra_info["speedup_vs_generic"] = _seconds["ideal", "generic"] / per_eval

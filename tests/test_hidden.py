@@ -252,7 +252,8 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     finally:
         numba.config.CACHE_DIR = old
     copied = sorted(p.name for p in expected_dir.iterdir())
-    originals = sorted(p.name for p in src.glob("_kernels.*.nb[ic]"))
+    originals = sorted(p.name for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]")
+                       for p in src.glob(pattern))  # the generated passes' too
     assert copied == originals and copied
     for name in copied:
         assert (expected_dir / name).read_bytes() == (src / name).read_bytes()

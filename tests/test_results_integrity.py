@@ -320,22 +320,23 @@ def test_memory_estimate_bounds_the_traced_peak(length, speed):
 
 
 @pytest.mark.ci  # a few drives and estimates; bit-identity is of this machine's build
-@pytest.mark.parametrize("board, scenario", [
-    ("leaderboard/runs/standard", "w2-A-v25-n5-u8-car-mems-s0"),
-    ("leaderboard/runs/standard", "w2-C-v10-n0-u8-truck-lab-s1"),
-    ("leaderboard/runs/standard-v1", "A-v15-n10-u8-s0"),
-    ("leaderboard/runs/standard-v1", "C-v5-n5-u5-s1"),
+@pytest.mark.parametrize("board, scenario, optimiser", [
+    ("leaderboard/runs/standard", "w2-A-v25-n5-u8-car-mems-s0", None),
+    ("leaderboard/runs/standard", "w2-C-v10-n0-u8-truck-lab-s1", "mve-cuckoo-w"),
+    ("leaderboard/runs/standard-v1", "A-v15-n10-u8-s0", "mve-cuckoo"),
+    ("leaderboard/runs/standard-v1", "C-v5-n5-u5-s1", None),
 ])
-def test_committed_rows_reproduce_bit_for_bit(board, scenario, tmp_path):
+def test_committed_rows_reproduce_bit_for_bit(board, scenario, optimiser, tmp_path):
     """A public board is only reproducible if re-running a row gives its committed numbers
     exactly. The reference is the committed store; re-run here through the runner (forked
     workers) for the fast baselines. It fails on a numerical change that kept the
     estimator's version: the paper world's `mve-nominal` rows differed in the 15th digit
     from a re-run until they were recomputed (the compiled MVE loop had not been
     versioned). Bit-identity holds on the platform that wrote the boards (CI here);
-    another CPU or BLAS may differ in the last digits."""
+    another CPU or BLAS may differ in the last digits. One optimiser row per board too
+    (their objective kernels are the ones most often rewritten for speed)."""
     committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
-    names = ["mve-nominal", "ekf-augmented"]
+    names = ["mve-nominal", "ekf-augmented"] + ([optimiser] if optimiser else [])
     again = run(names, [scenario], tmp_path, jobs=2, progress=False, reference=False,
                 oracle=False).results.set_index(["estimator", "scenario"])
     for name in names:

@@ -85,6 +85,7 @@ FAULTS = {
 }
 
 
+@pytest.mark.ci  # ~11 s: a worker per fault, a timeout and a memory limit to hit
 def test_every_fault_becomes_a_row_and_spares_the_others(plugins, cache, tmp_path):
     names = ["t-zero", *FAULTS, "t-chatty", "t-mutates"]
     s = run(names, TINY[:1], tmp_path, jobs=2, cache=cache, timeout=8.0,
@@ -107,6 +108,7 @@ def test_rerun_skips_done_and_retries_failures(plugins, cache, tmp_path):
     assert len(rows) == 8
 
 
+@pytest.mark.ci  # ~8 s: a local Dask cluster
 def test_dask_local_cluster_gives_the_same_scores(plugins, cache, tmp_path):
     pytest.importorskip("dask.distributed")
     a = run(["mve-nominal"], TINY, tmp_path / "local", cache=cache, progress=False)
