@@ -3,8 +3,8 @@ generic compiled pass (``_kernels._modal_pass_py``, itself tested against the nu
 and the per-sample loop in ``test_objectives.py``): J1 and the fused wheelbase energy for
 every generated shape, with fewer active modes than the variant's (zero-padded) and
 populations that are not a multiple of the 16-candidate block. And the committed
-``_lane_kernels.py`` is what the generator writes. Measured: J1 within 4e-16, the energy
-within 4e-14 relative of the generic kernel's (the same sums; fastmath contracts them
+``_lane_kernels.py`` is what the generator writes. Measured: J1 within 8e-16, the energy
+within 6e-14 relative of the generic kernel's (the same sums; fastmath contracts them
 differently once they stay in registers)."""
 
 from __future__ import annotations

@@ -929,9 +929,11 @@ def modal_pass(
         if h.size < 2 or Q < meas.shape[1] + 2:
             raise ValueError("the wheelbase energy needs 2 overlapping samples and the "
                              "two road-input outputs")
-    slots = None if store else _lane_slots(lr, li, ur, ui, x0r, x0i, cr, ci)
-    variant = None if slots is None else _lane_variant(slots[2], y.shape[1], Q,
-                                                       meas.shape[1], store, wheelbase)
+    shape = (y.shape[1], Q, meas.shape[1], store, wheelbase)
+    variant = slots = None
+    if _lane_variant(0, *shape) is not None:  # a generated kernel of this shape exists
+        slots = _lane_slots(lr, li, ur, ui, x0r, x0i, cr, ci)
+        variant = _lane_variant(slots[2], *shape)
     if variant is not None:
         j1, wout = _lane_pass(variant, y, lr, li, ur, ui, x0r, x0i, cr, ci, dout, meas,
                               weights, wheelbase, slots)
@@ -999,10 +1001,10 @@ def _lane_pass(
     into slots (:func:`_lane_slots`), the candidates in blocks of ``LANES`` (zero-padded:
     padding contributes nothing to the real ones). Returns J1 (B,) and the wheelbase
     energy (B,) in m² (zeros without ``wheelbase``)."""
-    S, m, Q, q2, ns = variant
+    _, m, Q, q2, ns = variant
     lay = _lane_source.layout(*variant)
     L = _lane_source.LANES
-    s_in, B = lr.shape
+    B = lr.shape[1]
     nb = -(-B // L)
     slot, part, _ = slots
     co = np.zeros((lay["NCO"], nb * L))

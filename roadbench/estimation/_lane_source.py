@@ -30,11 +30,10 @@ from pathlib import Path
 LANES = 16
 #: (slots S, MVE channels m, outputs Q, objective outputs q2, low-pass sections or 0
 #: for no wheelbase energy) of the generated kernels.
+#: 4 slots only: an 8-slot J1W loop needed more run-time alias checks than LLVM allows
+#: and ran unvectorised, 2.2x slower than the generic pass (measured); packing real
+#: modes two to a slot makes 4 enough for every 8-state filter.
 VARIANTS = ((4, 6, 2, 2, 0), (4, 6, 4, 2, 2))
-#: With more slots than this the step is two loops over the block, outputs then modes:
-#: one loop with 8 slots and the wheelbase outputs needs more run-time alias checks
-#: than LLVM allows, and runs unvectorised (measured: 2.2x slower than the generic pass).
-SPLIT_ABOVE = 4
 
 
 def kernel_name(S: int, m: int, Q: int, q2: int, ns: int) -> str:
@@ -139,11 +138,6 @@ def _variant(S: int, m: int, Q: int, q2: int, ns: int) -> list[str]:
     out.append(f"{ind}{jj} = {_sum(jj, [f'w{q} * e{q} * e{q}' for q in range(q2)])}")
     for q in range(q2, Q):
         out.append(f"{ind}{st(lay['OUT'] + q - q2)} = o{q}")
-    if S > SPLIT_ABOVE:  # the modes' update in a loop of its own (a smaller body)
-        out.append(f"            for ln in range({L}):")
-        for s in range(S):
-            out.append(f"{ind}xr{s} = {st(lay['XR'] + s)}")
-            out.append(f"{ind}xi{s} = {st(lay['XI'] + s)}")
     for s in range(S):
         lr, li, ld = co(lay["LR"] + s), co(lay["LI"] + s), co(lay["LD"] + s)
         for part, base in (("r", f"({lr} * xr{s} - {li} * xi{s})"),
