@@ -171,3 +171,29 @@ def test_a_closed_pipe_ends_the_command_quietly():
     out = subprocess.run("roadbench list | true; exit ${PIPESTATUS[0]}", shell=True,
                          executable="/bin/bash", capture_output=True, text=True)
     assert out.returncode == 0 and "Broken pipe" not in out.stderr, out.stderr
+
+
+def _tree_digest(root: Path) -> dict[str, str]:
+    import hashlib
+
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_read_only_commands_leave_a_torn_store_byte_identical(tmp_path, capsys):
+    """leaderboard, check and list never write: the store, torn last line included, is
+    byte-identical afterwards (sha256 of every file); each says it skipped the line."""
+    root = Path(__file__).resolve().parent.parent
+    lines = (root / "leaderboard/runs/standard/results.jsonl").read_bytes().split(b"\n")
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "results.jsonl").write_bytes(b"\n".join(lines[:40]) + b"\n" + lines[40][:-30])
+    before = _tree_digest(tmp_path)
+    assert main(["leaderboard", str(run_dir)]) == 0
+    assert main(["leaderboard", str(run_dir), "--format", "csv"]) == 0
+    assert main(["check", str(run_dir), "--baseline",
+                 str(root / "leaderboard/baseline.csv")]) in (0, 1)
+    assert main(["list"]) == 0
+    assert _tree_digest(tmp_path) == before
+    err = capsys.readouterr().err
+    assert err.count("torn last line 41 skipped") >= 3

@@ -23,8 +23,16 @@ def test_registered_idempotently():
     assert ENV_ID in gym.registry
 
 
-def test_check_env_passes(cache):
-    env = gym.make(ENV_ID, scenario=SCEN, chunk=400, cache=cache)
+@pytest.mark.parametrize("chunk", [400, 700, None])  # divides the window, does not, all
+def test_check_env_passes(cache, chunk):
+    """gymnasium's own checker, determinism of step infos included (NaN padding of
+    ``info["t"]`` failed it: NaN never compares equal)."""
+    env = gym.make(ENV_ID, scenario=SCEN, chunk=chunk, cache=cache)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_check_env_passes_v1():
+    env = gym.make("roadbench/RoadProfile-v1", pool="train", chunk=100, history=200)
     check_env(env.unwrapped, skip_render_check=True)
 
 

@@ -267,7 +267,9 @@ def test_v0_info_has_a_fixed_shape_on_the_last_chunk(cache):
     for _ in range(4):
         infos.append(env.step(np.zeros((700, 2)))[4])
     assert {i["t"].shape for i in infos} == {(700,)}
-    assert np.isnan(infos[-1]["t"][400:]).all() and np.isfinite(infos[-1]["t"][:400]).all()
+    t, dt = infos[-1]["t"], env.task.dt
+    np.testing.assert_array_equal(t[:400], env.task.measurements["t"].to_numpy()[2800:])
+    np.testing.assert_allclose(np.diff(t), dt, rtol=1e-9)  # the grid continues past the end
     assert [i["n_valid"] for i in infos] == [700] * 5
 
 

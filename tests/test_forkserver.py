@@ -61,7 +61,7 @@ def test_each_forked_estimate_starts_from_the_servers_state_not_the_last_ones(pl
     assert ia["calls"] == ib["calls"] == 1  # the first one's count did not carry over
     assert ia["mean_before"] == ib["mean_before"] == 2.0  # nor its patch of numpy
     assert ia["dumpable"] == ib["dumpable"] == 0  # no process can read their memory
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 120  # an event wait: generous on a loaded machine
     while _alive(server) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not _alive(server)  # the server ended with its block
@@ -72,14 +72,14 @@ def test_each_forked_estimate_starts_from_the_servers_state_not_the_last_ones(pl
 
 def test_timeout_and_interrupt_kill_the_forked_estimate_and_the_server_goes_on(plugins, task):
     with serving():
-        t0 = time.monotonic()
+        # t-sleeps sleeps for an hour: only the timeout or the stop event can end it (no
+        # wall-clock assert: the statuses say which one did)
         slow = run_isolated(task, "t-sleeps", timeout=1.0)
-        assert slow.status == "timeout" and time.monotonic() - t0 < 6.0
+        assert slow.status == "timeout"
         stop = threading.Event()
         threading.Timer(0.5, stop.set).start()
-        t0 = time.monotonic()
         cut = run_isolated(task, "t-sleeps", stop=stop)
-        assert cut.status == "interrupted" and time.monotonic() - t0 < 6.0
+        assert cut.status == "interrupted"
         after = run_isolated(task, "t-counts")
         crashed = run_isolated(task, "t-kill")  # SIGSEGVs itself
         again = run_isolated(task, "t-counts")

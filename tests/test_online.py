@@ -62,7 +62,7 @@ def test_online_estimate_is_causal(task_truth):
     assert np.abs(a[cut:] - b[cut:]).max() > 1e-4
 
 
-def test_causal_estimate_feeds_what_the_env_shows(task_truth, cache):
+def test_causal_estimate_feeds_what_the_env_shows(task_truth, cache, example_plugin):
     """The online scorer's chunks are RoadProfile-v0's observations (same estimate)."""
     task, _ = task_truth
     est = get_estimator("axle-displacement").cls()
@@ -77,7 +77,7 @@ def test_causal_estimate_feeds_what_the_env_shows(task_truth, cache):
         env._estimate, rtol=0, atol=1e-15)
 
 
-def test_run_online_rows_resume_and_leaderboard(tmp_path, cache):
+def test_run_online_rows_resume_and_leaderboard(tmp_path, cache, example_plugin):
     out = tmp_path / "run"
     s1 = run_online(["mve-causal", "axle-displacement"], [SCEN], out, chunk=500, jobs=2,
                     cache=cache, progress=False)

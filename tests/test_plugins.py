@@ -8,6 +8,7 @@ Each test installs fake distributions (a ``*.dist-info`` with METADATA and
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import textwrap
 import types
@@ -46,8 +47,9 @@ def register_estimators(register):
 class Site:
     """A directory on ``sys.path`` to install fake distributions into."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         self.root = root
+        self._monkeypatch = monkeypatch
 
     def install(self, dist: str, entry_points: dict[str, str], modules: dict[str, str],
                 version: str = "1.0") -> None:
@@ -62,6 +64,10 @@ class Site:
         )
         eps = "".join(f"{name} = {mod}\n" for name, mod in entry_points.items())
         (info / "entry_points.txt").write_text(f"[roadbench]\n{eps}")
+        # only the built-ins and what this site installs load, never the entry points of
+        # whatever else is installed in the environment (tests/conftest.py)
+        allowed = os.environ.get("ROADBENCH_PLUGINS", "baselines").split(",")
+        self._monkeypatch.setenv("ROADBENCH_PLUGINS", ",".join([*allowed, *entry_points]))
         importlib.invalidate_caches()  # drops importlib.metadata's directory cache too
 
     def plugin(self, ep: str, estimator: str, dist: str | None = None) -> str:
@@ -77,10 +83,10 @@ def site(tmp_path, monkeypatch):
     root = tmp_path / "site"
     root.mkdir()
     monkeypatch.syspath_prepend(str(root))
-    monkeypatch.delenv("ROADBENCH_PLUGINS", raising=False)
+    monkeypatch.setenv("ROADBENCH_PLUGINS", "baselines")
     monkeypatch.delenv("ROADBENCH_PLUGIN_MODULES", raising=False)
     plugins.reset_plugins()
-    yield Site(root)
+    yield Site(root, monkeypatch)
     plugins.reset_plugins()
     for name in [m for m in sys.modules if m.startswith(PREFIX)]:
         del sys.modules[name]

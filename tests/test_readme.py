@@ -67,7 +67,8 @@ def _builtin_estimators() -> set[str]:
     return {cls.name for cls in found}
 
 
-def test_every_estimator_a_command_names_exists_by_then_on_a_fresh_clone():
+def test_every_estimator_a_command_names_exists_by_then_on_a_fresh_clone(
+        example_plugin):
     """Old README: the standard suite's command named axle-displacement, which a fresh
     install (pip install -e ".[test]") does not have: it is the example plugin's."""
     import roadbench_example

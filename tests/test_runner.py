@@ -88,7 +88,9 @@ FAULTS = {
 @pytest.mark.ci  # ~11 s: a worker per fault, a timeout and a memory limit to hit
 def test_every_fault_becomes_a_row_and_spares_the_others(plugins, cache, tmp_path):
     names = ["t-zero", *FAULTS, "t-chatty", "t-mutates"]
-    s = run(names, TINY[:1], tmp_path, jobs=2, cache=cache, timeout=8.0,
+    # the timeout must spare the quick ones on a loaded machine (it counts the worker's
+    # start-up too); t-sleeps and t-busy never end by themselves
+    s = run(names, TINY[:1], tmp_path, jobs=2, cache=cache, timeout=20.0,
             memory_limit=3 << 30, progress=False)
     df = s.results.set_index("estimator")
     for name, (status, needle) in FAULTS.items():
@@ -128,9 +130,14 @@ def test_torn_last_line_is_cut_and_middle_damage_refused(tmp_path):
                       "rmse_m": 0.1 * i})
     data = store.path.read_bytes()
     store.path.write_bytes(data[:-25])  # killed mid-write
-    rows = ResultsStore(tmp_path).read()
-    assert [r["scenario"] for r in rows] == ["s0", "s1"]
-    assert store.path.read_bytes().endswith(b"\n")  # repaired for the next append
+    torn = store.path.read_bytes()
+    reader = ResultsStore(tmp_path)
+    rows = reader.read()
+    assert [r["scenario"] for r in rows] == ["s0", "s1"] and reader.torn == 3
+    assert store.path.read_bytes() == torn  # reading never writes
+    assert "torn last line 3" in ResultsStore(tmp_path).repair()
+    assert store.path.read_bytes() == data[:data.rindex(b"\n", 0, len(data) - 1) + 1]
+    assert ResultsStore(tmp_path).repair() is None  # nothing left to repair
     lines = store.path.read_text().splitlines()
     rec = json.loads(lines[0])
     rec["row"]["rmse_m"] = 1e-9  # a doctored value: the checksum no longer matches
@@ -138,6 +145,22 @@ def test_torn_last_line_is_cut_and_middle_damage_refused(tmp_path):
     store.path.write_text("\n".join(lines) + "\n")
     with pytest.raises(CorruptResultsError, match="line 1"):
         ResultsStore(tmp_path).read()
+
+
+def test_run_cuts_off_a_torn_line_and_says_so(plugins, cache, tmp_path, capsys):
+    """Only a writer repairs: ``run`` cuts the torn line, reports it, and its new rows
+    start on a fresh line (every line then verifies)."""
+    first = run(["t-zero"], TINY[:1], tmp_path, cache=cache, reference=False,
+                progress=False)
+    assert first.written == 1
+    store = ResultsStore(tmp_path)
+    good = store.path.read_bytes()
+    store.path.write_bytes(good + good[:40])  # a second row torn after 40 bytes
+    second = run(["t-zero"], TINY, tmp_path, cache=cache, reference=False, progress=False)
+    assert "cut off a torn last line 2" in capsys.readouterr().err
+    assert second.written == 1 and second.skipped == 1
+    assert [r["scenario"] for r in ResultsStore(tmp_path).read()] == [s.id for s in TINY]
+    assert store.path.read_bytes().startswith(good)
 
 
 def _cli(*args, env=None):

@@ -85,7 +85,7 @@ def load_results(path: str | Path) -> pd.DataFrame:
     for c in df.columns:  # a column with no value at all reads back as None objects
         if c in _NUMERIC or (c.startswith("err_") and c.endswith("_pct")):
             df[c] = pd.to_numeric(df[c], errors="coerce")
-    df["error"] = df["error"].fillna("")
+    df["error"] = df["error"].astype(object).fillna("")  # all-NaN reads back as float
     return df.sort_values(["estimator", "scenario"]).reset_index(drop=True)
 
 
@@ -462,7 +462,7 @@ def check(current: pd.DataFrame, baseline: pd.DataFrame, tolerance: float = 0.10
     current, baseline = split_tracks(current)[0], split_tracks(baseline)[0]  # offline only
     key = ["estimator", "scenario", "key_fingerprint"]  # hidden rows only meet hidden rows
     current, baseline = (d.assign(key_fingerprint=d.get("key_fingerprint", pd.Series(
-        "", index=d.index)).fillna("").astype(str)) for d in (current, baseline))
+        "", index=d.index)).astype(object).fillna("").astype(str)) for d in (current, baseline))
     merged = current.merge(baseline, on=key, suffixes=("", "_base"))
     regs = []
     notes: list[str] = []

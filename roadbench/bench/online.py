@@ -115,6 +115,7 @@ def run_online(
     scenarios = [Scenario.coerce(s) for s in scenarios]
     cache = cache if cache is not None else DriveCache()
     store = ResultsStore(out_dir)
+    store.repair()  # a torn last line: cut off (and said) before appending
     done = store.completed()
     options = options or {}
 

@@ -324,6 +324,7 @@ def run(
         if s.vehicle not in vehicle_sha:
             vehicle_sha[s.vehicle] = fingerprint(s.nominal_vehicle().as_dict())
     store = ResultsStore(out_dir)
+    store.repair()  # a torn last line of a killed run: cut off (and said) before appending
     check_world(store, scenarios)
     done = store.completed()
     keep = Path(out_dir) if save_estimates else None

@@ -2,9 +2,11 @@
 
 Each line is ``{"key": ..., "row": {...}, "sha256": ...}`` with the checksum of the
 row's canonical JSON. Rows are appended, flushed and fsynced one at a time, so a killed
-run loses at most the tasks in flight. On reading, a torn last line (a run killed while
-writing it) is reported and cut off; any other unreadable or mismatching line is a
-:class:`CorruptResultsError` — never silently read.
+run loses at most the tasks in flight. Reading never writes: a torn last line (a run
+killed while writing it) is reported and skipped, and left in the file; only a writer
+(:meth:`ResultsStore.repair`, called by ``roadbench run`` before it appends) cuts it off,
+and says so. Any other unreadable or mismatching line is a :class:`CorruptResultsError` —
+never silently read.
 
 A row's key is a hash of everything that determines it, by content (:func:`key_fields`):
 scenario id, estimator name, version and options, roadbench version, the nominal
@@ -131,13 +133,24 @@ class ResultsStore:
     def __init__(self, directory: str | Path):
         self.directory = Path(directory)
         self.path = self.directory / RESULTS_FILE
-        self.repaired: str | None = None
+        self.repaired: str | None = None  # what repair() cut off
+        self.torn: int | None = None  # a torn last line read() skipped
 
     def read(self) -> list[dict[str, Any]]:
-        """All rows in file order. Cuts off a torn last line (reported in ``repaired`` and
-        on stderr); raises :class:`CorruptResultsError` for any other damage."""
+        """All rows in file order. Never writes: a torn last line is skipped (reported in
+        ``torn`` and once on stderr; :meth:`repair` cuts it off); any other damage raises
+        :class:`CorruptResultsError`."""
+        rows, _good, torn = self._scan()
+        if torn is not None and self.torn != torn:
+            self.torn = torn
+            print(f"roadbench: warning: {self.path}: torn last line {torn} skipped (a run "
+                  "killed mid-write; the next roadbench run cuts it off)", file=sys.stderr)
+        return rows
+
+    def _scan(self) -> tuple[list[dict[str, Any]], int, int | None]:
+        """``(rows, bytes of the good lines, number of a torn last line or None)``."""
         if not self.path.exists():
-            return []
+            return [], 0, None
         data = self.path.read_bytes()
         lines = data.split(b"\n")
         rows = []
@@ -155,21 +168,29 @@ class ResultsStore:
                 ok = False
             if not ok:
                 if last and not data.endswith(b"\n"):
-                    self._truncate(good_bytes, i + 1)
-                    break
+                    return rows, min(good_bytes, len(data)), i + 1
                 raise CorruptResultsError(
                     f"{self.path} line {i + 1} is corrupted (bad JSON or checksum); "
                     "move the file away or delete that line to continue"
                 )
             rows.append(row)
             good_bytes += len(raw) + 1
-        return rows
+        return rows, len(data), None
 
-    def _truncate(self, size: int, line: int) -> None:
-        self.repaired = f"{self.path}: cut off a torn last line {line} (a run killed mid-write)"
-        print(f"roadbench: warning: {self.repaired}", file=sys.stderr)
+    def repair(self) -> str | None:
+        """Cut off a torn last line so the next :meth:`append` starts a fresh line (what
+        ``roadbench run`` does before writing). Returns the message it printed, or None
+        when there was nothing to repair; :class:`CorruptResultsError` for other damage."""
+        _rows, good, torn = self._scan()
+        if torn is None:
+            return None
         with open(self.path, "r+b") as fh:
-            fh.truncate(min(size, os.path.getsize(self.path)))
+            fh.truncate(good)
+        self.repaired = (f"{self.path}: cut off a torn last line {torn} (a run killed "
+                         "mid-write)")
+        self.torn = None
+        print(f"roadbench: warning: {self.repaired}", file=sys.stderr)
+        return self.repaired
 
     def append(self, row: dict[str, Any]) -> None:
         """Append one row durably (flush + fsync)."""

@@ -11,8 +11,11 @@ and ``roadbench.testing`` use; ``roadbench/RoadProfile-v1`` (:mod:`roadbench.env
 is the normalised one for learners. Errors: ``step`` before ``reset`` or after the episode
 ended raises ``RuntimeError``; an action of the wrong shape or with NaN raises
 ``ValueError``; values beyond ``ACTION_BOUND`` are clipped and counted in
-``info["action_clipped"]``. ``info`` has fixed shapes on every step (``t`` is NaN-padded
-to ``chunk``; ``n_valid`` counts the real samples), so vector envs can stack it.
+``info["action_clipped"]``. ``info`` has fixed shapes on every step (``t`` always holds
+``chunk`` times: past the last sample it continues the time grid by ``dt``; ``n_valid``
+counts the real samples), so vector envs can stack it, and two steps from the same seed
+and action give equal infos (``gymnasium.utils.env_checker.check_env``; NaN padding never
+compares equal).
 
 Random scenarios (``scenario=None``): each reset simulates a new drive (4–9 s on this
 shared machine); the drives are kept in a memory LRU of ``memory_cache`` episodes and not
@@ -182,7 +185,7 @@ class RoadProfileEnv(gym.Env):
         i0, i1 = self._slice()
         info: dict[str, Any] = {
             "scenario_id": task.scenario_id,
-            "t": _padded(task.measurements["t"].to_numpy()[i0:i1], self.chunk),
+            "t": _time_grid(task.measurements["t"].to_numpy(), task.dt, i0, self.chunk),
             "clipped": getattr(self, "_clipped", 0),
         }
         if reset:
@@ -224,6 +227,14 @@ class RoadProfileEnv(gym.Env):
         img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
         plt.close(fig)
         return img
+
+
+def _time_grid(t: np.ndarray, dt: float, i0: int, n: int) -> np.ndarray:
+    """The ``n`` times from sample ``i0`` on, s: the samples' own times, continued past the
+    last one on the grid of step ``dt``."""
+    k = np.arange(i0, i0 + n)
+    last = len(t) - 1
+    return np.where(k <= last, t[np.minimum(k, last)], t[last] + (k - last) * dt)
 
 
 def _padded(a: np.ndarray, n: int) -> np.ndarray:
