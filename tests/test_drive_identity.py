@@ -1,50 +1,32 @@
-"""The paper's world does not move: scenario drives are bit-identical to those of the
-code before issue 16 (03014d2), whose committed results depend on them.
+"""The paper's world does not move: scenario drives reproduce those of the code before
+issue 16 (03014d2), whose committed results depend on them.
 
-The digests below were recorded by running this file as a script against that commit:
-
-    git archive 03014d2 | tar -x -C /tmp/base
-    PYTHONPATH=/tmp/base python tests/test_drive_identity.py
-
-(and reproduce unchanged with the current code: ``python tests/test_drive_identity.py``).
+The record (``tests/data/reproducibility.json``, ``python tests/reproducibility.py
+--record``) holds each drive's SHA-256 over its arrays and a 64-sample summary. The code of
+03014d2 gives the same digests as the current code in the recorded environment
+(``git archive 03014d2 | tar -x -C /tmp/base``; ``PYTHONPATH=/tmp/base python -c ...`` with
+:func:`tests.reproducibility.drive_arrays`): the drives have not changed since. Bits hold
+in the recorded environment only (tests/reproducibility.py); elsewhere the drives must
+agree to 1e-8 relative.
 """
 
 from __future__ import annotations
 
-import hashlib
-
-import numpy as np
 import pytest
-
-ARRAYS = ("t", "x_wheel", "roughness", "deflection", "force", "states", "accelerations")
-
-#: SHA-256 (first 16 hex digits) of the drive's arrays, float64 bytes in ARRAYS order.
-RECORDED_AT_03014D2 = {
-    "A-v15-n10-u8-s0": "a06b9e34160ac67f",
-    "C-v25-n0-u8-s0": "207d0869309c0089",  # bilateral tension down to -48.8 kN
-}
+import reproducibility as rep
 
 
-def digest(drive) -> str:
-    """First 16 hex digits of the SHA-256 of the drive's arrays."""
-    h = hashlib.sha256()
-    for name in ARRAYS:
-        h.update(np.ascontiguousarray(getattr(drive, name), dtype=np.float64).tobytes())
-    return h.hexdigest()[:16]
+@pytest.mark.parametrize("scenario_id", rep.DRIVES)
+def test_scenario_drive_is_bit_identical_to_the_record(scenario_id):
+    rec = rep.record()
+    same, why = rep.bit_for_bit(rec["environment"])
+    if not same:
+        pytest.skip(f"bit-for-bit holds in the recorded environment only ({why}); "
+                    "the agreement test below still runs")
+    assert rep.digest(rep.drive_arrays(scenario_id)) == rec["drives"][scenario_id]["digest"]
 
 
-def _drive(scenario_id: str):
-    from roadbench.scenarios.scenario import Scenario
-    from roadbench.scenarios.task import simulate_scenario
-
-    return simulate_scenario(Scenario.parse(scenario_id), cache=None)[1]
-
-
-@pytest.mark.parametrize("scenario_id", sorted(RECORDED_AT_03014D2))
-def test_scenario_drive_is_bit_identical_to_03014d2(scenario_id):
-    assert digest(_drive(scenario_id)) == RECORDED_AT_03014D2[scenario_id]
-
-
-if __name__ == "__main__":
-    for sid in sorted(RECORDED_AT_03014D2):
-        print(sid, digest(_drive(sid)))
+@pytest.mark.parametrize("scenario_id", rep.DRIVES)
+def test_scenario_drive_agrees_with_the_record(scenario_id):
+    rep.assert_agrees(rep.drive_arrays(scenario_id),
+                      rep.record()["drives"][scenario_id]["summary"])

@@ -318,29 +318,45 @@ def test_memory_estimate_bounds_the_traced_peak(length, speed):
     assert peak <= est <= 3 * peak, (peak, est)
 
 
-@pytest.mark.ci  # a few drives and estimates; bit-identity is of this machine's build
+@pytest.mark.ci  # a few drives and estimates
 @pytest.mark.parametrize("board, scenario, optimiser", [
     ("leaderboard/runs/standard", "w2-A-v25-n5-u8-car-mems-s0", None),
     ("leaderboard/runs/standard", "w2-C-v10-n0-u8-truck-lab-s1", "mve-cuckoo-w"),
     ("leaderboard/runs/standard-v1", "A-v15-n10-u8-s0", "mve-cuckoo"),
     ("leaderboard/runs/standard-v1", "C-v5-n5-u5-s1", None),
 ])
-def test_committed_rows_reproduce_bit_for_bit(board, scenario, optimiser, tmp_path):
-    """A public board is only reproducible if re-running a row gives its committed numbers
-    exactly. The reference is the committed store; re-run here through the runner (forked
-    workers) for the fast baselines. It fails on a numerical change that kept the
+def test_committed_rows_reproduce(board, scenario, optimiser, tmp_path):
+    """A public board is only reproducible if re-running a row gives its committed numbers:
+    to the bit in the environment the row records (tests/reproducibility.py; the lock's
+    versions on the same CPU class), elsewhere (and for rows that predate the record) to
+    1e-8 relative, 1e-6 for an optimiser's row (tests/reproducibility.py says why). The
+    reference is the committed store; re-run here through the runner (forked workers) for
+    the fast baselines. It fails on a numerical change that kept the
     estimator's version: the paper world's `mve-nominal` rows differed in the 15th digit
     from a re-run until they were recomputed (the compiled MVE loop had not been
-    versioned). Bit-identity holds on the platform that wrote the boards (CI here);
-    another CPU or BLAS may differ in the last digits. One optimiser row per board too
-    (their objective kernels are the ones most often rewritten for speed)."""
+    versioned). One optimiser row per board too (their objective kernels are the ones most
+    often rewritten for speed)."""
+    import reproducibility as rep
+
+    from roadbench._environment import parse
+
     committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
     names = ["mve-nominal", "ekf-augmented"] + ([optimiser] if optimiser else [])
     again = run(names, [scenario], tmp_path, jobs=2, progress=False, reference=False,
                 oracle=False).results.set_index(["estimator", "scenario"])
+    worst = {}
     for name in names:
         new, old = again.loc[(name, scenario)], committed.loc[(name, scenario)]
         assert str(new["version"]) == str(old["version"])
+        exact, _why = rep.bit_for_bit(parse(old.get("environment")))
         for col in ("nrmse", "rmse_m", "rmse_front_m", "rmse_rear_m", "param_error_pct",
                     "iri_est"):
-            assert float(new[col]) == float(old[col]), (name, col)
+            a, b = float(new[col]), float(old[col])
+            if exact:
+                assert a == b, (name, col)
+            else:
+                rtol = rep.RTOL_OPTIMISER if name == optimiser else rep.RTOL
+                worst[name, col] = abs(a - b) / abs(b)
+                assert a == pytest.approx(b, rel=rtol), (name, col)
+    print("largest relative deviation from the committed rows:",
+          max(worst.values(), default=0.0))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 import sys
@@ -10,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+import reproducibility as rep
 import scipy.signal
 
 from roadbench.physics.drive import Drive
@@ -23,38 +23,30 @@ from roadbench.scenarios.world import simulate_options, supported_options
 
 # ---------------------------------------------------------------- the paper's world
 
-#: sha256 (32 hex) of task (measurements, record, x, prior, window, bounds, known) and
-#: truth (profile, states, forces, vehicle) of paper-world ids, recorded at the base
-#: commit f199aa3 (before world v2) with the digest below:
-#:   git checkout f199aa3 && python /tmp/w16/checksums.py A-v15-n10-u8-s0 ...
-#: (the same function as ``_digest``).
-PAPER_CHECKSUMS = {
-    "A-v15-n10-u8-s0": "d0f0aa4f7cf5b81ad41ed58d4dc870ca",
-    "C-v25-n5-u5-s0": "417a3a0fa96be36e6822a78bd32b85cb",
-    "B-v5-n10-u8-s1": "0f8a5cd21ab344ae72294abe678fe32b",
-    "A-v15-n10-u0-s3": "7b5a2a26e3ed6c3a046d6adc692e72f8",
-}
+# Task (measurements, record, x, prior, window, bounds, known) and truth (profile,
+# states, forces, vehicle) of paper-world ids: their digests and 64-sample summaries are in
+# tests/data/reproducibility.json (python tests/reproducibility.py --record). The code of
+# f199aa3 (before world v2) gives the same digests as the current code in the recorded
+# environment: the paper world has not moved since. Bits hold in that environment only;
+# elsewhere the values must agree to 1e-8 relative (tests/reproducibility.py).
 
 
-def _digest(sid: str) -> str:
-    from roadbench.scenarios.cache import DriveCache
-    from roadbench.scenarios.task import make_task
-
-    task, truth = make_task(sid, DriveCache(enabled=False))
-    h = hashlib.sha256()
-    for a in (task.measurements.to_numpy(), task.record.to_numpy(), task.x, task.x0_mean,
-              task.x0_cov, truth.profile, truth.states, truth.drive.force,
-              np.array([getattr(truth.vehicle, p) for p in sorted(truth.vehicle.as_dict())])):
-        h.update(np.ascontiguousarray(a, float).tobytes())
-    h.update(repr((task.scenario_id, task.dt, task.speed, task.channels, task.window,
-                   task.unknowns, sorted(task.bounds.items()), sorted(task.known.items()),
-                   task.noise_pct)).encode())
-    return h.hexdigest()[:32]
-
-
-@pytest.mark.parametrize("sid", sorted(PAPER_CHECKSUMS))
+@pytest.mark.parametrize("sid", rep.TASKS)
 def test_paper_world_ids_reproduce_bit_for_bit(sid):
-    assert _digest(sid) == PAPER_CHECKSUMS[sid]
+    rec = rep.record()
+    same, why = rep.bit_for_bit(rec["environment"])
+    if not same:
+        pytest.skip(f"bit-for-bit holds in the recorded environment only ({why}); "
+                    "the agreement test still runs")
+    arrays, scalars = rep.task_arrays(sid)
+    assert rep.digest(arrays, scalars) == rec["tasks"][sid]["digest"]
+
+
+@pytest.mark.parametrize("sid", rep.TASKS)
+def test_paper_world_ids_agree_with_the_record(sid):
+    arrays, scalars = rep.task_arrays(sid)
+    assert scalars == rep.record()["tasks"][sid]["scalars"]
+    rep.assert_agrees(arrays, rep.record()["tasks"][sid]["summary"])
 
 
 def test_world_ids_never_collide_and_round_trip():

@@ -11,7 +11,19 @@ import pandas as pd
 from roadbench.bench.anchors import UPPER_DESCRIPTIONS
 from roadbench.bench.statistics import N_BOOT, SEED
 
-__all__ = ["leaderboard_md", "markdown_table", "formatted"]
+__all__ = ["leaderboard_md", "markdown_table", "formatted", "environments"]
+
+
+def environments(df: pd.DataFrame) -> str:
+    """The numerical environments (:func:`roadbench._environment.describe`) the rows of
+    ``df`` were computed in, with their row counts, most rows first; rows that predate
+    the record count as "not recorded"."""
+    if not len(df):
+        return ""
+    env = df["environment"] if "environment" in df.columns else pd.Series(
+        [None] * len(df), index=df.index)
+    counts = env.astype(object).where(env.notna(), "not recorded").value_counts()
+    return "; ".join(f"{e} ({n} rows)" for e, n in counts.items())
 
 
 def markdown_table(df: pd.DataFrame) -> str:
@@ -59,6 +71,8 @@ def leaderboard_md(b: Any, tables: dict[str, pd.DataFrame], naive: str,
              "Wilcoxon, Holm, α = 0.05, ties within 1 %) share a rank. Brackets: 95 % "
              f"bootstrap interval ({N_BOOT} resamples over scenarios and seeds, seed {SEED}).",
              ""]
+    if len(b.df):
+        parts += [f"Computed with: {environments(b.df)}.", ""]
     parts += [f"> {n}" for n in b.notes] + ([""] if b.notes else [])
     if len(summ):
         t = pd.DataFrame({

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import functools
 import json
 import os
 import signal
@@ -37,6 +38,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from roadbench._environment import describe as describe_environment
 from roadbench._version import __version__
 from roadbench.bench.estimator import Estimate, InvalidEstimate, validate_estimate
 from roadbench.bench.forkserver import make_undumpable, serving
@@ -118,6 +120,14 @@ def scenario_config(scenario: Scenario) -> str | None:
     return json.dumps(diff, sort_keys=True, separators=(",", ":")) if diff else None
 
 
+@functools.lru_cache(maxsize=1)
+def _environment() -> str:
+    """The numerical environment of this process (:mod:`roadbench._environment`): recorded
+    in every row, not part of its key (a result is the same result on another machine, to
+    the agreement the README states)."""
+    return describe_environment()
+
+
 def _base_row(scenario: Scenario, name: str, version: str, options: dict[str, Any],
               vehicle_sha: str, key_fingerprint: str = "") -> dict[str, Any]:
     row = {
@@ -126,7 +136,8 @@ def _base_row(scenario: Scenario, name: str, version: str, options: dict[str, An
         "estimator": name, "version": version, "scenario": scenario.id,
         "key_fingerprint": key_fingerprint,
         "options": canonical_options(options),
-        "roadbench_version": __version__, "vehicle": scenario.vehicle,
+        "roadbench_version": __version__, "environment": _environment(),
+        "vehicle": scenario.vehicle,
         "vehicle_sha256": vehicle_sha,
         "road_class": scenario.road_class, "speed": scenario.speed,
         "noise_pct": scenario.noise_pct, "n_unknowns": scenario.n_unknowns,
