@@ -18,7 +18,7 @@ EXAMPLE_PLUGIN = HERE.parent / "plugins" / "roadbench-example"
 # name, a broken import) must not change a test's outcome. Set before any test imports the
 # registry; worker and CLI subprocesses inherit it. Tests of entry-point discovery itself
 # (tests/test_plugins.py) set their own list.
-os.environ["ROADBENCH_PLUGINS"] = "baselines"
+os.environ["ROADBENCH_PLUGINS"] = "roadbench:baselines"
 
 
 @pytest.fixture(scope="session")

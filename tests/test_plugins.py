@@ -66,8 +66,11 @@ class Site:
         (info / "entry_points.txt").write_text(f"[roadbench]\n{eps}")
         # only the built-ins and what this site installs load, never the entry points of
         # whatever else is installed in the environment (tests/conftest.py)
-        allowed = os.environ.get("ROADBENCH_PLUGINS", "baselines").split(",")
-        self._monkeypatch.setenv("ROADBENCH_PLUGINS", ",".join([*allowed, *entry_points]))
+        # (qualified by distribution: a user's own plugin of the same entry-point name stays
+        # out)
+        allowed = os.environ.get("ROADBENCH_PLUGINS", "roadbench:baselines").split(",")
+        self._monkeypatch.setenv("ROADBENCH_PLUGINS",
+                                 ",".join([*allowed, *(f"{dist}:{n}" for n in entry_points)]))
         importlib.invalidate_caches()  # drops importlib.metadata's directory cache too
 
     def plugin(self, ep: str, estimator: str, dist: str | None = None) -> str:
@@ -83,7 +86,7 @@ def site(tmp_path, monkeypatch):
     root = tmp_path / "site"
     root.mkdir()
     monkeypatch.syspath_prepend(str(root))
-    monkeypatch.setenv("ROADBENCH_PLUGINS", "baselines")
+    monkeypatch.setenv("ROADBENCH_PLUGINS", "roadbench:baselines")
     monkeypatch.delenv("ROADBENCH_PLUGIN_MODULES", raising=False)
     plugins.reset_plugins()
     yield Site(root, monkeypatch)
@@ -207,6 +210,11 @@ def test_roadbench_plugins_restricts_what_loads(site, monkeypatch):
     assert plugins.load_errors() == []  # the broken one was not even imported
     assert load(" good , baselines ") == {"good-est"} | builtins
     assert load("baselines") == builtins
+    # qualified by distribution (as packaging compares names): only that package's entry
+    # point of that name, not another package's
+    assert load("roadbench:baselines") == builtins
+    assert load("Roadbench_Good:good") == {"good-est"}
+    assert load("roadbench-other:good") == set()
     assert load("none") == set() and plugins.load_errors() == []
     assert load("no-such-plugin") == set()
 

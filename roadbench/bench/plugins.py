@@ -7,7 +7,10 @@ register is recorded in :func:`load_errors` and skipped; two estimators with the
 name raise :class:`DuplicateEstimatorError` naming both origins.
 
 ``ROADBENCH_PLUGINS`` restricts what loads: a comma-separated list of entry-point names
-(``baselines,example``); ``none`` loads no entry points at all.
+(``baselines,example``), each optionally qualified by its distribution
+(``roadbench:baselines`` loads the entry point ``baselines`` of the distribution
+``roadbench`` only, not another package's of the same name); ``none`` loads no entry
+points at all.
 ``ROADBENCH_PLUGIN_MODULES`` adds plugin modules by import name (comma-separated), e.g. a
 module of your own under development, without packaging it. A module that ``sys.path``
 does not find is looked for in the current directory (so ``my_estimator.py`` next to you
@@ -22,6 +25,7 @@ import importlib
 import importlib.metadata
 import importlib.util
 import os
+import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -90,6 +94,23 @@ def _origin(ep: importlib.metadata.EntryPoint) -> str:
     return f"entry point {ep.name!r}"
 
 
+def _canonical_dist(name: str) -> str:
+    """A distribution name compared as packaging does (PEP 503: case, ``-_.`` alike)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _allowed(ep: importlib.metadata.EntryPoint, allow: set[str]) -> bool:
+    """True if ``ep`` is named in ``allow`` as ``NAME`` or as ``DISTRIBUTION:NAME``."""
+    if ep.name in allow:
+        return True
+    dist = getattr(ep, "dist", None)
+    if dist is None:
+        return False
+    qualified = f"{_canonical_dist(dist.metadata['Name'])}:{ep.name}"
+    return any(":" in a and f"{_canonical_dist(a.split(':', 1)[0])}:{a.split(':', 1)[1]}"
+               == qualified for a in allow)
+
+
 def get_plugin_manager() -> pluggy.PluginManager:
     """The plugin manager with every loadable entry-point plugin registered."""
     global _pm
@@ -104,7 +125,7 @@ def get_plugin_manager() -> pluggy.PluginManager:
         if allow == {"none"}:
             allow = set()
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if allow is not None and ep.name not in allow:
+        if allow is not None and not _allowed(ep, allow):
             continue
         try:
             module = ep.load()
