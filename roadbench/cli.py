@@ -484,6 +484,19 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cache(args: argparse.Namespace) -> int:
+    from roadbench.scenarios.cache import DriveCache
+
+    cache = DriveCache()
+    n, size = cache.usage()
+    mean = f", {size / n / 1e6:.1f} MB a drive" if n else ""
+    print(f"drive cache: {cache.directory} ($ROADBENCH_CACHE): {n} drive(s), "
+          f"{size / 1e6:.1f} MB{mean}")
+    if args.clear:
+        print(f"removed {cache.clear()} drive(s)")
+    return 0
+
+
 def _cmd_new_plugin(args: argparse.Namespace) -> int:
     from roadbench.scaffold import new_plugin
 
@@ -649,6 +662,16 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--param-tolerance", type=_positive(), default=1.0, metavar="PP",
                      help="parameter error increase allowed, percentage points (default 1)")
     chk.set_defaults(func=_cmd_check)
+
+    cch = sub.add_parser(
+        "cache", help="where the drive cache is and its size; --clear empties it",
+        description="Simulated drives are cached by content in $ROADBENCH_CACHE (default "
+        "~/.cache/roadbench), so a scenario's drive is simulated once. Prints the "
+        "directory, the number of drives and their size; changes nothing unless --clear.",
+    )
+    cch.add_argument("--clear", action="store_true",
+                     help="delete every cached drive (they are re-simulated when needed)")
+    cch.set_defaults(func=_cmd_cache)
 
     new = sub.add_parser(
         "new-plugin", help="write a complete estimator plugin package to start from",

@@ -197,3 +197,24 @@ def test_read_only_commands_leave_a_torn_store_byte_identical(tmp_path, capsys):
     assert _tree_digest(tmp_path) == before
     err = capsys.readouterr().err
     assert err.count("torn last line 41 skipped") >= 3
+
+
+def test_cache_shows_the_drive_cache_and_clears_only_when_asked(tmp_path, monkeypatch, capsys):
+    """``roadbench cache`` reports the directory, the number of drives and their size (the
+    sizes of the files the simulator wrote there, by os.stat), and writes nothing;
+    ``--clear`` removes exactly those files."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("ROADBENCH_CACHE", str(cache))
+    assert main(["simulate", "--scenario", "A-v15-n10-u8-s0"]) == 0
+    files = sorted(cache.glob("*.npz"))
+    assert len(files) == 1
+    size = sum(f.stat().st_size for f in files)
+    capsys.readouterr()
+    before = _tree_digest(tmp_path)
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out
+    assert f"{cache} ($ROADBENCH_CACHE): 1 drive(s), {size / 1e6:.1f} MB" in out
+    assert _tree_digest(tmp_path) == before
+    assert main(["cache", "--clear"]) == 0
+    assert "removed 1 drive(s)" in capsys.readouterr().out
+    assert list(cache.glob("*.npz")) == []

@@ -75,6 +75,13 @@ class DriveCache:
             self.put(description, drive)
         return drive
 
+    def usage(self) -> tuple[int, int]:
+        """``(number of cached drives, their total size in bytes)``; reads only."""
+        if not self.directory.is_dir():
+            return 0, 0
+        sizes = [p.stat().st_size for p in self.directory.glob("*.npz") if p.is_file()]
+        return len(sizes), sum(sizes)
+
     def clear(self) -> int:
         """Delete every cached drive; returns how many files were removed."""
         n = 0
