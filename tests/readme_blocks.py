@@ -1,9 +1,12 @@
-"""The README's command blocks, exactly as written: extracted, checked and run.
+"""The user documentation's command blocks, exactly as written: extracted, checked and run.
+
+The documents are the README and the user guide's pages that show commands
+(:data:`DOCUMENTS`), in that order.
 
 - every fenced ``bash`` block is a list of commands (backslash-continued lines joined);
 - a fenced block of any language whose first line is ``# NAME.ext`` is a file: it is
-  written into the directory of the next ``bash`` block that starts with
-  ``# in an empty directory`` (a fresh one), so the plugin author's path runs from an
+  written into the directory of the next ``bash`` block of the same document that starts
+  with ``# in an empty directory`` (a fresh one), so the plugin author's path runs from an
   empty directory with only the files the README shows;
 - every other ``bash`` block runs in the root of a fresh copy of the repository (its
   tracked files only: a fresh clone), one ``bash -euo pipefail`` script per block.
@@ -29,6 +32,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
+#: every document whose command blocks are checked and run, in order
+DOCUMENTS = [README, *(ROOT / "docs" / f"{name}.md" for name in (
+    "first-run", "writing-an-estimator", "environments", "results", "paper", "security",
+    "development"))]
 EMPTY_DIR = "# in an empty directory"
 
 #: Documented, too long for CI (or run by another step of .ci/run): command -> reason.
@@ -64,6 +71,12 @@ class Block:
     empty_dir: bool = False
     files: dict[str, str] = field(default_factory=dict)
     raw: list[str] = field(default_factory=list)  # each command's text as written
+    source: str = "README.md"  # the document, relative to the repository
+
+    @property
+    def where(self) -> str:
+        """``document line N``."""
+        return f"{self.source} line {self.line}"
 
 
 def _fences(text: str) -> list[tuple[int, str, list[str]]]:
@@ -102,9 +115,12 @@ def _bare(command: str) -> str:
     return " ".join(re.sub(r"\s+#.*$", "", command).split())
 
 
-def blocks(text: str | None = None) -> list[Block]:
-    """The README's ``bash`` blocks in order, with the files each one gets."""
-    text = README.read_text() if text is None else text
+def blocks(text: str | None = None, source: str = "README.md") -> list[Block]:
+    """The ``bash`` blocks of every document (or of ``text`` alone) in order, with the
+    files each one gets."""
+    if text is None:
+        return [b for doc in DOCUMENTS
+                for b in blocks(doc.read_text(), str(doc.relative_to(ROOT)))]
     result, pending = [], {}
     for start, lang, body in _fences(text):
         if body and (m := _FILE.match(body[0].strip())) and lang != "bash":
@@ -114,15 +130,16 @@ def blocks(text: str | None = None) -> list[Block]:
             continue
         empty = bool(body) and body[0].strip().startswith(EMPTY_DIR)
         result.append(Block(start, logical_commands(body), empty, pending if empty else {},
-                            logical_commands(body, raw=True)))
+                            logical_commands(body, raw=True), source))
         if empty:
             pending = {}
     return result
 
 
 def file_blocks(text: str | None = None) -> dict[str, str]:
-    """Every file the README shows (``# NAME.ext`` blocks): name -> text as written."""
-    text = README.read_text() if text is None else text
+    """Every file the documents show (``# NAME.ext`` blocks): name -> text as written."""
+    if text is None:
+        return {k: v for doc in DOCUMENTS for k, v in file_blocks(doc.read_text()).items()}
     return {m.group(1): "\n".join(body) + "\n" for _, lang, body in _fences(text)
             if body and lang != "bash" and (m := _FILE.match(body[0].strip()))}
 
@@ -162,16 +179,15 @@ def run_all(work: Path, timeout: float = 3600.0) -> int:
                 script.append(raw)
                 n += 1
             else:
-                print(f"== README line {block.line}: not run ({NOT_RUN[_bare(cmd)]}): {cmd}")
+                print(f"== {block.where}: not run ({NOT_RUN[_bare(cmd)]}): {cmd}")
         if not script:
             continue
-        print(f"== README line {block.line}, in {where}:\n" + "\n".join(script), flush=True)
+        print(f"== {block.where}, in {where}:\n" + "\n".join(script), flush=True)
         t0 = time.monotonic()
         r = subprocess.run(["bash", "-euo", "pipefail", "-c", "\n".join(script)], cwd=where,
                            timeout=timeout)
         if r.returncode != 0:
-            raise SystemExit(f"README block at line {block.line} failed with exit "
-                             f"{r.returncode}")
+            raise SystemExit(f"the block at {block.where} failed with exit {r.returncode}")
         print(f"== ok in {time.monotonic() - t0:.0f} s", flush=True)
     return n
 
@@ -184,14 +200,14 @@ def main() -> None:
     if not args.run:
         for b in blocks():
             for c in b.commands:
-                print(f"{b.line:4d} {'run ' if is_run(c) else 'skip'} {c}")
+                print(f"{b.where:36s} {'run ' if is_run(c) else 'skip'} {c}")
         return
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="roadbench-readme-"))
     work.mkdir(parents=True, exist_ok=True)
     os.environ.pop("ROADBENCH_PLUGIN_MODULES", None)
     n = run_all(work)
     skipped = sum(not is_run(c) for b in blocks() for c in b.commands)
-    print(f"== README: {n} command(s) run as written, {skipped} documented only")
+    print(f"== documentation: {n} command(s) run as written, {skipped} documented only")
     sys.exit(0)
 
 

@@ -1,4 +1,5 @@
-"""The README's command blocks: each command is run as written by ``.ci/run`` (through
+"""The user documentation's command blocks (the README and the guide pages of
+``readme_blocks.DOCUMENTS``): each command is run as written by ``.ci/run`` (through
 ``tests/readme_blocks.py``) or listed, with its reason, as documented only; what they
 need exists on a fresh clone."""
 
@@ -10,7 +11,7 @@ from pathlib import Path
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
 import readme_blocks  # noqa: E402
-from readme_blocks import NOT_RUN, README, blocks, file_blocks, is_run  # noqa: E402
+from readme_blocks import NOT_RUN, blocks, file_blocks, is_run  # noqa: E402
 
 ROOT = HERE.parent
 
@@ -26,8 +27,8 @@ def test_every_command_is_run_or_documented_only_with_a_reason():
     # no stale entry: every command of the allow-list is in the README
     assert listed == set(NOT_RUN), set(NOT_RUN) - listed
     assert all(reason.strip() for reason in NOT_RUN.values())
-    text = README.read_text()
-    assert "tests/readme_blocks.py --run" in text and "`NOT_RUN`" in text
+    text = (ROOT / "docs" / "development.md").read_text()
+    assert "tests/readme_blocks.py --run" in " ".join(text.split()) and "`NOT_RUN`" in text
     # the README's first two commands stay: install + quick run, then the tests
     first = blocks()[0].commands
     assert first[0].startswith('pip install -e ".[test]" && roadbench run --suite quick')
@@ -92,8 +93,8 @@ def test_every_estimator_a_command_names_exists_by_then_on_a_fresh_clone(
         seen.append(c)
 
 
-def test_the_reliability_section_counts_the_commands():
-    text = " ".join(README.read_text().split())
+def test_the_reliability_page_counts_the_commands():
+    text = " ".join((ROOT / "docs" / "reliability.md").read_text().split())
     cmds = _commands()
     run, skipped = sum(is_run(c) for _, c in cmds), sum(not is_run(c) for _, c in cmds)
     assert (f"its {len(cmds)} commands are checked (`tests/test_readme.py`); {run} are run "

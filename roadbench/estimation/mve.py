@@ -3,7 +3,7 @@
 The filter of Gillijns and De Moor (2007), "Unbiased minimum-variance input and state
 estimation for linear discrete-time systems with direct feedthrough", Automatica 43(5),
 934–937 (doi:10.1016/j.automatica.2006.11.016), as summarised in section 3.5 of the paper
-in ``paper/`` (eqs. 20–32). For the time-invariant system
+(docs/paper-notes.md; eqs. 20–32). For the time-invariant system
 
     x[k+1] = A x[k] + G d[k] + w[k],    y[k] = C x[k] + H d[k] + v[k],
     cov(w) = Q,  cov(v) = R,  rank H = p (the number of unknown inputs),

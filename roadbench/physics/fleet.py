@@ -36,7 +36,7 @@ def _half(full_body_mass: float, full_pitch_inertia: float, **per_axle: float) -
 FLEET: dict[str, FleetVehicle] = {
     "paper": FleetVehicle(
         "paper", "heavy two-axle vehicle (17.7 t)", HalfCar.nominal(),
-        "Wu & Law (2011) as used in the paper's Table 3, with paper/NOTES.md's corrections",
+        "Wu & Law (2011) as used in the paper's Table 3, with docs/paper-notes.md's corrections",
     ),
     "car": FleetVehicle(
         "car", "passenger car (half car)",
