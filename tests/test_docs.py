@@ -88,3 +88,17 @@ def test_the_citation_file_names_this_version():
     assert cff["cff-version"] == "1.2.0"
     assert str(cff["version"]) == roadbench.__version__
     assert cff["title"] and cff["authors"] and cff["license"] == "MIT"
+
+
+def test_the_readme_example_runs_and_prints_what_it_says(capsys, tmp_path, monkeypatch):
+    """The ten-line example, executed as written: an IRI in m/km inside ISO 8608 class B's
+    usual range for a simulated class-B road, and the axle-displacement guess's nRMSE
+    scored against the truth (positive and finite; a guess, so not near 0)."""
+    monkeypatch.setenv("ROADBENCH_CACHE", str(tmp_path))
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.DOTALL).group(1)
+    assert len(code.strip().splitlines()) <= 10
+    exec(compile(code, "README.md", "exec"), {})
+    iri, nrmse = (float(v) for v in capsys.readouterr().out.split())
+    assert 1.0 < iri < 8.0
+    assert 0.05 < nrmse < 2.0
