@@ -9,15 +9,16 @@ matplotlib (tests/test_cli.py::test_quick_commands_import_no_heavy_library)."""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 pytestmark = pytest.mark.bench
 
-ROADBENCH = shutil.which("roadbench") or "roadbench"
+ROADBENCH = str(Path(sys.executable).parent / "roadbench")  # next to this interpreter:
+# the tests run with the venv's python, activated or not
 COMMANDS = {
     "import-numpy (reference)": [sys.executable, "-c", "import numpy"],
     "roadbench --help": [ROADBENCH, "--help"],

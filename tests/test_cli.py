@@ -168,7 +168,8 @@ def test_a_closed_pipe_ends_the_command_quietly():
     """`roadbench list | true`: the reader is gone before the first write (true reads
     nothing), so every write meets a closed pipe; the old code printed "error: [Errno 32]
     Broken pipe" and exited 2."""
-    out = subprocess.run("roadbench list | true; exit ${PIPESTATUS[0]}", shell=True,
+    exe = Path(sys.executable).parent / "roadbench"  # installed next to this interpreter
+    out = subprocess.run(f"'{exe}' list | true; exit ${{PIPESTATUS[0]}}", shell=True,
                          executable="/bin/bash", capture_output=True, text=True)
     assert out.returncode == 0 and "Broken pipe" not in out.stderr, out.stderr
 

@@ -151,7 +151,8 @@ def _sandbox_reason() -> str | None:
 
 
 def _run(args: list[str], env: dict) -> list[dict]:
-    out = subprocess.run(["roadbench", "run", *args], capture_output=True, text=True, env=env)
+    exe = Path(sys.executable).parent / "roadbench"  # next to this interpreter
+    out = subprocess.run([str(exe), "run", *args], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr[-2000:]
     rows = [json.loads(line)["row"] for line in Path(args[args.index("--out") + 1],
                                                      "results.jsonl").read_text().splitlines()]
