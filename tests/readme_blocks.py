@@ -45,6 +45,8 @@ NOT_RUN: dict[str, str] = {
     "python -m pytest -m slow": "the long validations: tens of minutes",
     "python -m pytest -m bench": "speed measurements: they need a quiet machine",
     "bash .ci/run": "it is what runs these blocks",
+    'pip install -e ".[docs]" && mkdocs build --strict':
+        ".ci/run's own docs step runs it (into its work directory)",
     "roadbench paper --fast": "minutes of optimisation (4 min 21 s on 2 cores)",
     "roadbench paper --jobs 2": "the whole reproduction: 2 min 20 s on 2 cores with drives "
                                 "cached, plus simulating them on a fresh clone",

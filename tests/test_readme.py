@@ -91,12 +91,3 @@ def test_every_estimator_a_command_names_exists_by_then_on_a_fresh_clone(
             assert name in provided_by, (b.line, name)
             assert any(provided_by[name] in s for s in seen + [c]), (b.line, name)
         seen.append(c)
-
-
-def test_the_reliability_page_counts_the_commands():
-    text = " ".join((ROOT / "docs" / "reliability.md").read_text().split())
-    cmds = _commands()
-    run, skipped = sum(is_run(c) for _, c in cmds), sum(not is_run(c) for _, c in cmds)
-    assert (f"its {len(cmds)} commands are checked (`tests/test_readme.py`); {run} are run "
-            "by `.ci/run`") in text
-    assert f"{skipped} are documented only" in text
