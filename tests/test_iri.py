@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import solve_ivp, trapezoid  # np.trapezoid needs numpy >= 2
 
 from roadbench.condition.iri import (
     IRI_FAIR_MAX,
@@ -257,7 +257,7 @@ def test_iso_profile_matches_random_vibration_theory():
     n = np.linspace(0.01, 0.5 / dx, 200001)
     gain2 = stroke_gain(1.0 / n) ** 2 * np.sinc(0.25 * n) ** 2 * np.sinc(dx * n) ** 2
     slope_psd = (2.0 * np.pi * 0.1) ** 2 * ISO8608_GD0["C"]
-    theory = 1000.0 * math.sqrt(2.0 / math.pi) * math.sqrt(np.trapezoid(gain2, n) * slope_psd)
+    theory = 1000.0 * math.sqrt(2.0 / math.pi) * math.sqrt(trapezoid(gain2, n) * slope_psd)
     values = [iri(RoadProfile.iso8608("C", 1000.0, dx, s).z, dx) for s in range(20)]
     assert np.mean(values) == pytest.approx(theory, rel=0.01)
 
