@@ -413,22 +413,21 @@ def _cmd_keygen(args: argparse.Namespace) -> int:
 
 
 def _run_summary(out: Path) -> str:
-    """The leaderboard table of a run directory, and its failures table if any row failed;
-    only the failures when nothing succeeded."""
-    from roadbench.bench.leaderboard import load_results, render
+    """The terminal board of a run directory (its failures included), headed "no estimate
+    succeeded" when nothing did."""
+    from roadbench.bench.leaderboard import load_results, render_text
 
     df = load_results(out)
-    sections = render(df, "md").split("\n## ")
-    failures = [sec for sec in sections[1:] if sec.startswith("Failures")]
+    text = render_text(df)
     if not (df["status"] == "ok").any():
-        return "no estimate succeeded\n\n## " + "".join(failures)
-    return sections[0] + ("\n## " + failures[0] if failures else "")
+        return "no estimate succeeded\n\n" + text
+    return text
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from roadbench.bench.leaderboard import load_results, publish, render
+    from roadbench.bench.leaderboard import load_results, publish, render, render_text
 
     df = load_results(args.dir)
     run_dir = args.dir if Path(args.dir).is_dir() else None  # saved estimates, if any
@@ -442,7 +441,9 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
         for p in publish(df, args.publish, run_dir=run_dir):
             print(f"wrote {p}")
         return 0
-    text = render(df, args.format, run_dir=run_dir)
+    fmt = args.format or ("md" if args.out else "text")
+    text = render_text(df, wide=args.wide) if fmt == "text" else render(df, fmt,
+                                                                       run_dir=run_dir)
     if args.out:
         Path(args.out).write_text(text)
         print(f"wrote {args.out}")
@@ -598,7 +599,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     lb = sub.add_parser("leaderboard", help="summarise a run directory")
     lb.add_argument("dir", help="run directory (or a results CSV)")
-    lb.add_argument("--format", choices=("md", "csv", "html"), default="md")
+    lb.add_argument("--format", choices=("text", "md", "csv", "html"), default=None,
+                    help="text: the terminal's table (the default on stdout); md (the default "
+                    "with --out), csv or html")
+    lb.add_argument("--wide", action="store_true",
+                    help="text: every column and untruncated text (default: at most 120 "
+                    "columns)")
     lb.add_argument("--out", metavar="F", help="write to a file instead of stdout")
     lb.add_argument("--publish", metavar="DIR",
                     help="write baseline.csv, LEADERBOARD.md, index.html and plots/ to DIR")

@@ -95,7 +95,9 @@ def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
 def test_formats(tmp_path):
     df = load_results(_store(tmp_path, _rows()))
     md = render(df, "md")
-    assert "| 1 | good |" in md and "## Median nRMSE by speed" in md and "boom" in md
+    # three scenarios cannot separate any pair: no rank, said once
+    assert "|  | good |" in md and md.count("no ranks: with 3 scenarios") == 1
+    assert "## Median nRMSE by speed" in md and "boom" in md
     csv = render(df, "csv")
     assert csv.splitlines()[0].split(",")[: len(REQUIRED)] == REQUIRED
     html = render(df, "html")

@@ -153,8 +153,8 @@ def test_an_all_failed_run_prints_its_failures_table(plugins, cli_cache, tmp_pat
                  "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert code == 0
-    assert "no estimate succeeded" in out and "## Failures" in out
-    assert f"| t-raises | {SID} | failed | RuntimeError: deliberate failure |" in out
+    assert "no estimate succeeded" in out and "failures (1):" in out
+    assert f"  t-raises  {SID}  failed: RuntimeError: deliberate failure" in out
 
 
 def test_a_run_with_some_failures_shows_the_table_and_the_failures(plugins, cli_cache, tmp_path,
@@ -162,7 +162,8 @@ def test_a_run_with_some_failures_shows_the_table_and_the_failures(plugins, cli_
     assert main(["run", "--scenario", SID, "--estimator", "t-zero", "--estimator", "t-raises",
                  "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "| rank | estimator |" in out and "## Failures" in out and "deliberate" in out
+    assert "estimator" in out and "score" in out and "failures (" in out
+    assert "deliberate" in out
 
 
 # ------------------------------------------------------------------ 4. Ctrl-C

@@ -19,6 +19,7 @@ from roadbench.bench.anchors import (
 from roadbench.bench.evaluations import hidden_notes, redact, split
 from roadbench.bench.scoring import SCORE_COLUMNS
 from roadbench.bench.statistics import (
+    ALPHA,
     MARGIN,
     N_BOOT,
     SEED,
@@ -26,9 +27,11 @@ from roadbench.bench.statistics import (
     _nanmedian_rows,
     bootstrap_indices,
     bootstrap_interval,
+    can_separate,
     condition_of,
     pairwise,
     shared_ranks,
+    smallest_p,
 )
 from roadbench.bench.store import RESULTS_FILE, ResultsStore
 
@@ -37,6 +40,7 @@ __all__ = [
     "summary",
     "breakdown",
     "render",
+    "render_text",
     "check",
     "CheckReport",
     "NAIVE",
@@ -285,7 +289,22 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
                      "possible, so the intervals and p-values are blank")
     if summ["estimator"].nunique() < 2:
         notes.append("a single estimator: nothing to compare it with")
+    elif tests and not can_separate(tests):  # everyone "rank 1" would say nothing
+        summ["rank"] = math.nan
+        if df["scenario"].nunique() >= 2:
+            notes.append(_no_ranks_note(tests))
     return Board(df, summ, tests, notes)
+
+
+def _no_ranks_note(tests: list[PairedTest]) -> str:
+    """Why a board shows no ranks (:func:`~roadbench.bench.statistics.can_separate`)."""
+    n = max(t.n for t in tests)
+    m = sum(bool(np.isfinite(t.p)) for t in tests)
+    p = smallest_p(n)
+    holm = f", {min(1.0, m * p):.3g} after Holm's correction over {m} pairs" if m > 1 else ""
+    return (f"no ranks: with {n} scenarios the paired test cannot separate any two "
+            f"estimators (the smallest possible Wilcoxon p is {p:.3g}{holm}; α = {ALPHA}); "
+            "rows are in order of median nRMSE. A larger suite (e.g. standard) ranks them.")
 
 
 def _with_board_columns(b: Board) -> pd.DataFrame:
@@ -345,12 +364,15 @@ def _descriptions(names: list[str]) -> dict[str, str]:
 
 def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
            paper: str | None = None) -> str:
-    """The leaderboard as Markdown (``md``), CSV of every row (``csv``: every result column,
+    """The leaderboard as a terminal's text (``text``: :func:`render_text`), Markdown
+    (``md``), CSV of every row (``csv``: every result column,
     then ``ROW_EXTRA_COLUMNS`` and the estimator's ``BOARD_COLUMNS``) or one static HTML
     page (``html``: sortable tables, filters, figures embedded; the profiles of saved
     estimates under ``run_dir`` when given; ``paper`` a link to the paper page)."""
-    if fmt not in ("md", "csv", "html"):
-        raise ValueError(f"unknown format {fmt!r}; expected md, csv or html")
+    if fmt not in ("md", "csv", "html", "text"):
+        raise ValueError(f"unknown format {fmt!r}; expected md, csv, html or text")
+    if fmt == "text":
+        return render_text(df)
     from roadbench.bench.online import render_online_track, split_tracks
 
     online_section = ""
@@ -388,6 +410,26 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
                      anchors=(NAIVE, upper_anchor(b.df)), descriptions=_descriptions(names),
                      estimates=saved_estimates(run_dir, b.df) if run_dir else None,
                      paper=paper, n_boot=N_BOOT, seed=SEED)
+
+
+def render_text(df: pd.DataFrame, wide: bool = False) -> str:
+    """The board of the rows ``df`` for a terminal
+    (:func:`roadbench.bench.terminal.leaderboard_text`: at most 120 columns unless
+    ``wide``), then the online track's section when ``df`` has one; the rows
+    of a hidden run get their Markdown board (``render(df, "md")``)."""
+    from roadbench.bench.markdown import environments
+    from roadbench.bench.online import online_summary, split_tracks
+    from roadbench.bench.terminal import leaderboard_text, online_text
+
+    offline, online = split_tracks(df)
+    if len(split(offline)[1]):
+        return render(df, "md")
+    b = board(offline)
+    text = leaderboard_text(b, NAIVE, upper_anchor(b.df), wide=wide,
+                            environment=environments(b.df))
+    if len(online):
+        text += "\n\n" + online_text(online_summary(df), wide=wide)
+    return text
 
 
 def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None = None

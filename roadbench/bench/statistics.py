@@ -26,6 +26,8 @@ __all__ = [
     "holm",
     "pairwise",
     "shared_ranks",
+    "smallest_p",
+    "can_separate",
     "N_BOOT",
     "SEED",
     "MARGIN",
@@ -247,3 +249,29 @@ def shared_ranks(order: Sequence[str], tests: Sequence[PairedTest],
         group.append(name)
         ranks[name] = rank
     return ranks
+
+
+def smallest_p(n: int) -> float:
+    """The smallest two-sided p-value :func:`paired_test` can give on ``n`` paired
+    scenarios: every log ratio of one sign, either all distinct (scipy's exact null
+    distribution) or all tied (every scenario a failure of one side, where scipy may use
+    the tie-corrected normal approximation); the lower of the two, from
+    ``scipy.stats.wilcoxon`` itself. NaN for ``n`` < 1."""
+    from scipy import stats
+
+    if n < 1:
+        return math.nan
+    distinct = stats.wilcoxon(np.arange(1.0, n + 1.0), zero_method="zsplit").pvalue
+    tied = stats.wilcoxon(np.ones(n), zero_method="zsplit").pvalue
+    return float(min(distinct, tied))
+
+
+def can_separate(tests: Sequence[PairedTest], alpha: float = ALPHA) -> bool:
+    """Whether any pair of ``tests`` could come out significant whatever the errors: the
+    smallest Holm-adjusted p-value is the smallest raw one times the number of tests, so
+    no pair can when ``min(smallest_p(n)) × m ≥ alpha`` (e.g. five scenarios: 0.0625 even
+    for a single pair)."""
+    ns = [t.n for t in tests if np.isfinite(t.p)]
+    if not ns:
+        return False
+    return min(smallest_p(n) for n in set(ns)) * len(ns) < alpha
