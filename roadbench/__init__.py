@@ -35,6 +35,7 @@ _EXPORTS = {
     "make_task": ".scenarios.task",
     "Estimate": ".bench.estimator",
     "Estimator": ".bench.estimator",
+    "Requirements": ".bench.capabilities",
     "hookimpl": ".bench.hookspecs",
 }
 

@@ -420,6 +420,10 @@ def _run_summary(out: Path) -> str:
     df = load_results(out)
     text = render_text(df)
     if not (df["status"] == "ok").any():
+        from roadbench.bench.capabilities import NOT_APPLICABLE
+
+        if (df["status"] == NOT_APPLICABLE).all():
+            return "nothing to run: no estimator can use these scenarios\n\n" + text
         return "no estimate succeeded\n\n" + text
     return text
 

@@ -179,3 +179,114 @@ def test_a_row_with_a_saved_estimate_draws_its_profile(browser, tmp_path):
     assert "No saved estimate" in pg.text_content("#profile")
     assert pg.errors == []
     pg.close()
+
+
+def _at(browser, path, width):
+    pg = browser.new_page(viewport={"width": width, "height": 844 if width < 640 else 900})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(Path(path).resolve().as_uri())
+    pg.errors = errors
+    return pg
+
+
+@pytest.mark.parametrize("width", [390, 1280])
+@pytest.mark.parametrize("board", list(PAGES))
+def test_the_page_never_scrolls_sideways_and_opens_with_the_summary(browser, board, width):
+    """A phone (390 px) and a desktop (1280 px): the page is no wider than the window
+    (wide tables scroll in their own box), the summary table is the first table and its
+    ranks and estimators are in view, and the notes are collapsed."""
+    if not PAGES[board].exists():
+        pytest.skip(f"{PAGES[board]} not published")
+    pg = _at(browser, PAGES[board], width)
+    sw, iw = pg.evaluate("[document.scrollingElement.scrollWidth, innerWidth]")
+    assert sw <= iw, (sw, iw)
+    first = pg.evaluate("document.querySelector('table').id")
+    assert first == "summary"
+    # every table wider than the window is inside a box that scrolls by itself
+    for tid, box in pg.evaluate(
+            "Array.from(document.querySelectorAll('table')).filter(t => t.scrollWidth > "
+            "innerWidth).map(t => [t.id, getComputedStyle(t.parentElement).overflowX])"):
+        assert box == "auto", tid
+    # rank, estimator and score of the summary's first row are inside the window
+    right = pg.evaluate("Array.from(document.querySelectorAll('#summary tbody tr')[0].cells)"
+                        ".slice(0, 3).map(c => c.getBoundingClientRect().right)")
+    visible = pg.evaluate("Array.from(document.querySelectorAll('#summary thead th'))"
+                          ".filter(h => h.offsetWidth > 0).map(h => h.textContent)")
+    assert max(right) <= iw
+    assert [v.split()[0] for v in visible[:3]] == ["rank", "estimator", "score"], visible
+    # notes: collapsed, not banners above the table
+    assert pg.evaluate("Array.from(document.querySelectorAll('details')).every(d => !d.open)")
+    top = pg.evaluate("document.querySelector('#summary').getBoundingClientRect().top")
+    notes = pg.evaluate("Array.from(document.querySelectorAll('.note')).map("
+                        "n => n.getBoundingClientRect().top)")
+    assert all(t > top for t in notes)
+    assert pg.errors == []
+    pg.close()
+
+
+def _visible_rows(pg, j):
+    return pg.eval_on_selector_all("#rows tbody tr:not([hidden])",
+                                   f"rs => rs.map(r => r.cells[{j}].textContent)")
+
+
+@pytest.mark.parametrize("width", [390, 1280])
+def test_filters_by_vehicle_and_sensor_grade_change_the_table(browser, width):
+    """The official board (world 2: four vehicles, three sensor grades): a vehicle, then
+    a sensor grade, leave exactly the rows of the embedded data with those values."""
+    path = PAGES["official"]
+    if not path.exists():
+        pytest.skip(f"{path} not published")
+    pg = _at(browser, path, width)
+    data = json.loads(pg.text_content("#rows-data"))
+    cols, rows = data["columns"], data["rows"]
+    jv, js = cols.index("vehicle"), cols.index("sensor")
+    total = pg.locator("#rows tbody tr:not([hidden])").count()
+    assert total == len(rows)
+    vehicles = sorted({r[jv] for r in rows})
+    grades = sorted({r[js] for r in rows})
+    assert len(vehicles) >= 2 and len(grades) >= 2
+    for v in vehicles:
+        pg.select_option("select[name=vehicle]", v)
+        shown = _visible_rows(pg, jv)
+        assert set(shown) == {v} and len(shown) == sum(r[jv] == v for r in rows) < total
+    pg.select_option("select[name=sensor]", grades[-1])
+    want = sum(r[jv] == vehicles[-1] and r[js] == grades[-1] for r in rows)
+    assert len(_visible_rows(pg, js)) == want > 0
+    assert pg.text_content("#rows-count").startswith(f"{want} of {total}")
+    pg.select_option("select[name=vehicle]", "")
+    assert set(_visible_rows(pg, js)) == {grades[-1]}
+    pg.select_option("select[name=sensor]", "")
+    assert pg.locator("#rows tbody tr:not([hidden])").count() == total
+    assert pg.errors == []
+    pg.close()
+
+
+def test_the_breakdown_by_vehicle_is_the_median_of_the_rows(browser):
+    """Each cell of the page's by-vehicle table is the median nRMSE of the embedded rows
+    of that estimator and vehicle (pandas, independently of the page's code), for every
+    axis of the suite that varies."""
+    import numpy as np
+    import pandas as pd
+
+    path = PAGES["official"]
+    if not path.exists():
+        pytest.skip(f"{path} not published")
+    pg = _at(browser, path, 1280)
+    data = json.loads(pg.text_content("#rows-data"))
+    df = pd.DataFrame(data["rows"], columns=data["columns"])
+    ok = df[df["status"] == "ok"]
+    for axis in ("vehicle", "sensor", "road_class", "speed", "noise_pct"):
+        assert pg.locator(f"#by-{axis}").count() == 1, axis
+        heads = pg.eval_on_selector_all(f"#by-{axis} thead th", "hs => hs.map(h => "
+                                        "h.childNodes[0].textContent)")[1:]
+        for tr in pg.eval_on_selector_all(f"#by-{axis} tbody tr", "rs => rs.map(r => "
+                                          "[r.dataset.estimator, Array.from(r.cells).slice(1)"
+                                          ".map(c => parseFloat(c.dataset.v))])"):
+            name, cells = tr
+            for head, v in zip(heads, cells, strict=True):
+                sel = ok[(ok["estimator"] == name)
+                         & (ok[axis].astype(str).str.replace(r"\.0$", "", regex=True)
+                            == head)]
+                assert np.isclose(v, sel["nrmse"].median(), rtol=1e-12), (axis, name, head)
+    pg.close()

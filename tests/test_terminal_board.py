@@ -68,8 +68,16 @@ QUICKISH = {
 
 
 def test_the_quick_board_fits_120_columns_has_a_legend_and_no_ranks(tmp_path, capsys):
+    from scipy import stats
+
     ids = suite_ids("quick")
     assert len(ids) == 5
+    # independently of the board: no pair of these estimators separates, not even the
+    # zero profile from the best (scipy's exact two-sided Wilcoxon on the log ratios)
+    comp = [k for k in QUICKISH if k not in ("oracle", "reference")]
+    for a, b in itertools.combinations(comp, 2):
+        d = [math.log(QUICKISH[a](i) / QUICKISH[b](i)) for i in range(5)]
+        assert stats.wilcoxon(d).pvalue >= 0.0625 > 0.05
     out = _board(_run(tmp_path, ids, QUICKISH), capsys)
     lines = out.splitlines()
     assert max(map(len, lines)) <= 120

@@ -30,6 +30,7 @@ class MVECausal(roadbench.Estimator):
     description = "online baseline: MVE with the nominal vehicle, chunk by chunk"
     #: the offline estimator it is compared with on the leaderboard's online track
     offline_counterpart = "mve-nominal"
+    requires = roadbench.Requirements(channels=SET_I)  # the MVE reads measurement set I
 
     # ------------------------------------------------------------------ online
     def reset(self, task_info: dict[str, Any]) -> None:

@@ -64,12 +64,16 @@ from roadbench.estimation import (
     particle_swarm,
     polish,
 )
+from roadbench.scenarios import SET_I, SET_II
 
 __all__ = ["MVECuckoo", "MVEPSO"]
 
 
 class _MVEOptimiser(roadbench.Estimator):
     """Shared implementation: optimise J1/J2, then reconstruct with the exact MVE."""
+
+    #: The MVE reads measurement set I, the objectives predict set II.
+    requires = roadbench.Requirements(channels=SET_I + SET_II)
 
     defaults: ClassVar[dict[str, Any]] = {
         "budget": 5_000,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import roadbench
 from roadbench.estimation import mve_reconstruct
+from roadbench.scenarios import SET_I
 
 
 class MVENominal(roadbench.Estimator):
@@ -16,6 +17,7 @@ class MVENominal(roadbench.Estimator):
     name = "mve-nominal"
     version = "1"
     description = "naive baseline: MVE profile with the nominal (unworn) vehicle"
+    requires = roadbench.Requirements(channels=SET_I)  # the MVE reads measurement set I
 
     def estimate(self, task: roadbench.Task) -> roadbench.Estimate:
         vehicle = task.vehicle()  # known values + nominal for the unknowns

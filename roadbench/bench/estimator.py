@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from roadbench.bench.capabilities import Requirements
+
 if TYPE_CHECKING:  # the contract's type only: `roadbench list` stays light
     from roadbench.scenarios.task import Task
 
@@ -59,6 +61,9 @@ class Estimator:
     #: Set on an instance by a host that shows progress (``roadbench assess``): called
     #: as ``progress(done, total)``. Estimators report through :meth:`report_progress`.
     progress: Callable[[float, float], None] | None = None
+    #: What the estimator needs of a scenario (measured channels, sensor grades, unknown
+    #: sets): a scenario without it is "not applicable", not run and not a failure.
+    requires: ClassVar[Requirements] = Requirements()
 
     def __init__(self, **options: Any) -> None:
         self.options = options

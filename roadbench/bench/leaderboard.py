@@ -16,6 +16,8 @@ from roadbench.bench.anchors import (
     anchor_problems,
     upper_anchor,
 )
+from roadbench.bench.axes import axes_of, axis_breakdown
+from roadbench.bench.capabilities import split_not_applicable
 from roadbench.bench.evaluations import hidden_notes, redact, split
 from roadbench.bench.scoring import SCORE_COLUMNS
 from roadbench.bench.statistics import (
@@ -272,9 +274,9 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
     well-formed rows (one estimator, one scenario, all failures, NaN figures): what cannot
     be computed is NaN and said in ``notes``."""
     df = df.drop(columns=[c for c in BOARD_COLUMNS + ROW_EXTRA_COLUMNS if c in df.columns])
-    notes = []
+    df, notes = split_not_applicable(df)  # not run, not failed: in no figure
     if df.empty:
-        return Board(df, pd.DataFrame(), [], ["no result rows"])
+        return Board(df, pd.DataFrame(), [], [*notes, "no result rows"])
     tests = comparisons(df)
     summ = summary(df, n_boot, seed, tests)
     if summ["score"].isna().any() or not np.isfinite(summ["score"]).any():
@@ -395,13 +397,11 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
     if fmt == "md":
         from roadbench.bench.markdown import leaderboard_md
 
-        tables = {by: breakdown(b.df, by) for by in ("noise_pct", "speed", "road_class")
-                  if len(b.df) and by in b.df}
+        tables = {by: breakdown(b.df, by) for by in axes_of(b.df)}
         return leaderboard_md(b, tables, NAIVE, upper_anchor(b.df)) + online_section
     from roadbench.bench.page import html_page, saved_estimates
 
-    tables = {by: breakdown(b.df, by) for by in ("noise_pct", "speed", "road_class")
-              if len(b.df) and by in b.df}
+    tables = {by: axis_breakdown(b.df, by) for by in axes_of(b.df)}
     names = b.summary["estimator"].tolist() if len(b.summary) else []
     if online_section:
         b.notes = [*b.notes, "This run also has online-track rows (causal estimators): "

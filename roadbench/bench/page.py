@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import UPPER_DESCRIPTIONS
-from roadbench.bench.figures import AXES, Figure
+from roadbench.bench.anchors import UPPER_DESCRIPTIONS, UPPER_NAMES
+from roadbench.bench.axes import AXES
+from roadbench.bench.figures import Figure
 from roadbench.bench.statistics import ALPHA, MARGIN, PairedTest
+from roadbench.bench.terminal import interval_text
 
 __all__ = ["html_page", "downsample_estimate", "saved_estimates", "DEFINITIONS", "ROW_COLUMNS"]
 
@@ -46,20 +48,26 @@ DEFINITIONS = {
 }
 
 #: Columns of the per-scenario table (the drill-down), as in the results.
-ROW_COLUMNS = ["estimator", "scenario", "road_class", "speed", "noise_pct", "n_unknowns",
-               "seed", "status", "nrmse", "rmse_m", "param_error_pct", "iri_error_pct",
-               "class_est", "wall_s", "cpu_s", "error"]
+ROW_COLUMNS = ["estimator", "scenario", "vehicle", "sensor", "road_class", "speed",
+               "noise_pct", "n_unknowns", "seed", "status", "nrmse", "rmse_m",
+               "param_error_pct", "iri_error_pct", "class_est", "wall_s", "cpu_s", "error"]
 #: Short headers (with units) of the per-scenario table.
-_ROW_HEADS = {"road_class": "class", "speed": "speed (m/s)", "noise_pct": "noise (%)",
-              "n_unknowns": "unknowns", "nrmse": "nRMSE", "rmse_m": "RMSE (m)",
+_ROW_HEADS = {"sensor": "sensor grade", "road_class": "class", "speed": "speed (m/s)",
+              "noise_pct": "noise (%)", "n_unknowns": "unknowns", "nrmse": "nRMSE",
+              "rmse_m": "RMSE (m)",
               "param_error_pct": "param. error (%)", "iri_error_pct": "IRI error (%)",
               "class_est": "class est.", "wall_s": "wall (s)", "cpu_s": "CPU (s)"}
-_FILTERS = ["estimator", "road_class", "speed", "noise_pct", "n_unknowns", "seed", "status"]
+_FILTERS = ["estimator", "vehicle", "sensor", "road_class", "speed", "noise_pct", "n_unknowns",
+            "seed", "status"]
 
 _STYLE = """
 *{box-sizing:border-box}
 body{font:14px/1.45 system-ui,sans-serif;max-width:1240px;margin:1em auto;padding:0 12px;
 color:#222}
+p,li,dd,dt,figcaption,summary{overflow-wrap:anywhere}
+.scroll{overflow-x:auto;max-width:100%}
+details{margin:.6em 0}details>summary{cursor:pointer;font-weight:600}
+.lede{font-size:15px}
 h1{margin:.2em 0}h2{margin-top:1.6em;border-bottom:1px solid #ccc}
 nav a{margin-right:1em}
 .note{background:#fff4d6;border-left:4px solid #e0a800;padding:.4em .8em}
@@ -81,6 +89,10 @@ figcaption{font-size:13px;color:#333;max-width:60em}
 #profile svg{max-width:100%;height:auto;border:1px solid #ddd}
 dt{font-weight:600}dd{margin:0 0 .5em 1.5em}
 tr.pick{outline:2px solid #36c}
+td.na{color:#777;font-style:italic}
+@media (max-width:640px){body{font-size:13px;padding:0 8px;margin:.5em auto}
+.opt{display:none}td,th{padding:2px 4px}nav a{display:inline-block;margin:.15em .9em .15em 0}
+.filters label{display:inline-block;margin:.2em .6em .2em 0}small{white-space:normal}}
 """
 
 #: The page's own script (sortable tables, filters, the profile of a saved estimate).
@@ -100,14 +112,20 @@ def _f(v: object, digits: int = 4) -> str:
     return "" if not math.isfinite(f) else f"{f:.{digits}g}"
 
 
-def _cell(v: object, lo: object = None, hi: object = None) -> str:
-    """A numeric cell sorted by its value, with an optional interval below it."""
+def _cell(v: object, lo: object = None, hi: object = None, cls: str = "",
+          least: int = 2) -> str:
+    """A numeric cell sorted by its value, with an optional interval below it: value and
+    interval at the precision the interval's width supports (as on the terminal,
+    :func:`~roadbench.bench.terminal.interval_text`)."""
     f = _num(v)
     data = f' data-v="{f!r}"' if math.isfinite(f) else ' data-v=""'
-    ci = ""
-    if lo is not None and math.isfinite(_num(lo)) and math.isfinite(_num(hi)):
-        ci = f"<br><small>{_f(lo, 3)} – {_f(hi, 3)}</small>"
-    return f"<td{data}>{_f(v)}{ci}</td>"
+    text = _f(v)
+    if lo is not None and math.isfinite(f) and math.isfinite(_num(lo)) and math.isfinite(
+            _num(hi)) and _num(hi) > _num(lo):
+        shown, _, ci = interval_text(f, _num(lo), _num(hi), least=least).partition(" ")
+        text = f"{shown}<br><small>{ci}</small>"
+    klass = f' class="{cls}"' if cls else ""
+    return f"<td{data}{klass}>{text}</td>"
 
 
 def _p(p: float) -> str:
@@ -115,12 +133,19 @@ def _p(p: float) -> str:
 
 
 def _table(head: Sequence[str], rows: Sequence[str], tid: str = "", sortable: bool = True,
-           left: int = 1) -> str:
-    ths = "".join(f'<th class="{"t" if i < left else ""}">{h}</th>' for i, h in enumerate(head))
+           left: int = 1, optional: Sequence[int] = ()) -> str:
+    """A table in its own horizontally scrolling box (the page never scrolls sideways);
+    the ``optional`` columns (indices) are hidden on a narrow screen."""
+    ths = "".join(f'<th class="{"t" if i < left else ""}{" opt" if i in optional else ""}">'
+                  f"{h}</th>" for i, h in enumerate(head))
     cls = ' class="sortable"' if sortable else ""
     ident = f' id="{tid}"' if tid else ""
-    return (f"<table{ident}{cls}><thead><tr>{ths}</tr></thead><tbody>{''.join(rows)}"
-            "</tbody></table>")
+    return (f'<div class="scroll"><table{ident}{cls}><thead><tr>{ths}</tr></thead><tbody>'
+            f"{''.join(rows)}</tbody></table></div>")
+
+
+#: Columns of the summary hidden on a narrow screen (indices into its head).
+_SUMMARY_OPTIONAL = (2, 5, 6, 7, 8, 10, 11, 12, 13)
 
 
 def _summary_table(summ: pd.DataFrame) -> str:
@@ -129,25 +154,30 @@ def _summary_table(summ: pd.DataFrame) -> str:
             "median param. error (%)", "median |IRI error| (%)", "class agreement (%)",
             "failures", "scenarios", "mean wall (s)", "median CPU (s)",
             "p vs the one above"]
+    o = "opt"
     rows = []
     for r in summ.to_dict("records"):
         name = escape(str(r["estimator"]))
-        rank = _f(r.get("rank")) if math.isfinite(_num(r.get("rank"))) else "anchor"
+        rank = _f(r.get("rank")) if math.isfinite(_num(r.get("rank"))) else (
+            "anchor" if r["estimator"] in UPPER_NAMES else "–")
         rows.append(
             f'<tr data-estimator="{name}"><td data-v="{_num(r.get("position"))!r}">{rank}</td>'
             f'<td class="t n"><a href="#est-{name}">{name}</a></td>'
-            f'<td class="t">{escape(str(r["version"]))}</td>'
-            + _cell(r["score"], r.get("score_lo"), r.get("score_hi"))
+            f'<td class="t opt">{escape(str(r["version"]))}</td>'
+            + _cell(r["score"], r.get("score_lo"), r.get("score_hi"), least=1)
             + _cell(r["nrmse_median"], r.get("nrmse_median_lo"), r.get("nrmse_median_hi"))
-            + _cell(r["rmse_m_median"], r.get("rmse_m_median_lo"), r.get("rmse_m_median_hi"))
+            + _cell(r["rmse_m_median"], r.get("rmse_m_median_lo"), r.get("rmse_m_median_hi"),
+                    o)
             + _cell(r["param_error_pct_median"], r.get("param_error_pct_median_lo"),
-                    r.get("param_error_pct_median_hi"))
+                    r.get("param_error_pct_median_hi"), o)
             + _cell(r["iri_error_pct_median"], r.get("iri_error_pct_median_lo"),
-                    r.get("iri_error_pct_median_hi"))
-            + _cell(r["class_agreement_pct"]) + _cell(r["failures"]) + _cell(r["scenarios"])
-            + _cell(r["wall_s_mean"]) + _cell(r.get("cpu_s_median"))
-            + f'<td data-v="{_num(r.get("p_above"))!r}">{_p(_num(r.get("p_above")))}</td></tr>')
-    return _table(head, rows, "summary", left=3)
+                    r.get("iri_error_pct_median_hi"), o)
+            + _cell(r["class_agreement_pct"], cls=o) + _cell(r["failures"])
+            + _cell(r["scenarios"], cls=o) + _cell(r["wall_s_mean"], cls=o)
+            + _cell(r.get("cpu_s_median"), cls=o)
+            + f'<td class="opt" data-v="{_num(r.get("p_above"))!r}">'
+            f'{_p(_num(r.get("p_above")))}</td></tr>')
+    return _table(head, rows, "summary", left=3, optional=_SUMMARY_OPTIONAL)
 
 
 def _significance(summ: pd.DataFrame, tests: Sequence[PairedTest]) -> str:
@@ -221,13 +251,26 @@ def _groups(summ: pd.DataFrame, tests: Sequence[PairedTest]) -> str:
     return "<p>Shared ranks:</p><ul>" + "".join(items) + "</ul>"
 
 
-def _breakdown(table: pd.DataFrame, label: str) -> str:
-    head = ["estimator"] + [escape(f"{c:g}" if isinstance(c, float) else str(c))
-                            for c in table.columns]
-    rows = [f'<tr><td class="t n">{escape(str(n))}</td>'
-            + "".join(_cell(v) for v in r.to_numpy()) + "</tr>" for n, r in table.iterrows()]
-    return (f"<h3>Median nRMSE by {escape(label)}</h3>"
-            + _table(head, rows, f"by-{table.columns.name or 'x'}"))
+def _breakdown(table: pd.DataFrame, by: str, order: Sequence[str]) -> str:
+    """One axis's table: estimators (rows, in leaderboard ``order``) × the axis's values,
+    each cell the median nRMSE over that value's scenarios with its 95 % interval."""
+    if table.empty:
+        return ""
+    values = list(dict.fromkeys(table[by].tolist()))
+    n = table.groupby(by, sort=False)["scenarios"].max()
+    head = ["estimator"] + [f'{escape(_f(v) if isinstance(v, float) else str(v))}'
+                            f"<br><small>{int(n[v])} rows</small>" for v in values]
+    cells = {(r["estimator"], r[by]): r for r in table.to_dict("records")}
+    rows = []
+    for name in [e for e in order if e in set(table["estimator"])]:
+        tds = []
+        for v in values:
+            r = cells.get((name, v))
+            tds.append("<td></td>" if r is None else _cell(r["median"], r["lo"], r["hi"]))
+        rows.append(f'<tr data-estimator="{escape(str(name))}"><td class="t n">'
+                    f'{escape(str(name))}</td>{"".join(tds)}</tr>')
+    return (f"<h3>Median nRMSE by {escape(AXES.get(by, by))}</h3>"
+            + _table(head, rows, f"by-{by}"))
 
 
 def _blank(col: pd.Series) -> bool:
@@ -271,6 +314,8 @@ def _filters(df: pd.DataFrame) -> str:
         if c not in df.columns:
             continue
         vals = df[c].dropna().unique().tolist()
+        if len(vals) < 2 and c not in ("estimator", "status"):
+            continue  # one value: nothing to filter by
         try:
             vals = sorted(vals, key=float)
             text = [_f(v) for v in vals]
@@ -292,32 +337,50 @@ def html_page(df: pd.DataFrame, summ: pd.DataFrame, tests: Sequence[PairedTest],
               n_boot: int = 0, seed: int = 0) -> str:
     """The whole page as a string: ``df`` the result rows, ``summ`` their
     :func:`~roadbench.bench.leaderboard.summary`, ``tests`` the paired comparisons,
-    ``figs`` the figures, ``breakdowns`` axis → median table, ``notes`` sentences shown at
-    the top (why a score is blank, a bad input), ``anchors`` (lower, upper) names,
+    ``figs`` the figures, ``breakdowns`` axis → its
+    :func:`~roadbench.bench.axes.axis_breakdown`, ``notes`` sentences (why a score is
+    blank, a bad input: collapsed under the summary, but why there are no ranks shown
+    there), ``anchors`` (lower, upper) names,
     ``descriptions`` estimator → text, ``estimates`` "estimator|scenario" → downsampled
     ``{x, front, rear}`` (m), ``paper`` a relative link to the paper page."""
     lower, upper = anchors
     descriptions = descriptions or {}
-    nav = ["<a href='#summary-h'>summary</a>", "<a href='#significance'>significance</a>",
-           "<a href='#figures'>figures</a>", "<a href='#breakdowns'>breakdowns</a>",
+    nav = ["<a href='#summary-h'>summary</a>", "<a href='#breakdowns'>by axis</a>",
+           "<a href='#significance'>significance</a>", "<a href='#figures'>figures</a>",
            "<a href='#all-rows'>every row</a>", "<a href='#definitions'>definitions</a>"]
     if paper:
         nav.append(f"<a href='{escape(paper)}'>the paper, reproduced</a>")
     body = ["<h1>roadbench leaderboard</h1>", f"<nav>{''.join(nav)}</nav>"]
-    body += [f'<p class="note">{escape(n)}</p>' for n in notes]
     n_scn = df["scenario"].nunique() if len(df) else 0
+    order = summ["estimator"].tolist() if len(summ) else []
     body.append(
-        f"<p>{len(df)} result rows: {summ.shape[0]} estimators on {n_scn} scenarios. "
-        f"<b>Score</b>: 0 = as good as <code>{escape(lower)}</code>, 100 = as good as "
-        f"<code>{escape(upper)}</code> ({escape(UPPER_DESCRIPTIONS.get(upper, upper))}). "
-        "<b>Rank</b>: by any "
+        f"<p class='lede'>{summ.shape[0]} estimators on {n_scn} scenarios ({len(df)} result "
+        f"rows), best first. <b>Score</b>: 0 = as good as <code>{escape(lower)}</code>, "
+        f"100 = as good as <code>{escape(upper)}</code> "
+        f"({escape(UPPER_DESCRIPTIONS.get(upper, upper))}).</p>")
+    body.append("<h2 id='summary-h'>Summary</h2>")
+    body.append(_summary_table(summ) if len(summ) else "<p>No result rows.</p>")
+    rank_notes = [n for n in notes if n.startswith(("no ranks", "not applicable"))]
+    body += [f'<p class="note">{escape(n)}</p>' for n in rank_notes]
+    body.append(
+        "<details><summary>How to read the summary</summary><p><b>Rank</b>: by any "
         "failure, then median nRMSE on the scenarios every estimator ran; estimators whose "
         "difference is not significant share a rank (paired Wilcoxon signed-rank test of "
         f"nRMSE, Holm-corrected, α = {ALPHA}; differences within {100 * MARGIN:g} % count "
-        f"as ties). Intervals: 95 %, {n_boot} bootstrap resamples (seed {seed}) over "
-        "scenarios and seeds. Click a column header to sort.</p>")
-    body.append("<h2 id='summary-h'>Summary</h2>")
-    body.append(_summary_table(summ) if len(summ) else "<p>No result rows.</p>")
+        "as ties); <code>anchor</code>: a row the runner computes with the truth, not "
+        f"ranked. Intervals: 95 %, {n_boot} bootstrap resamples (seed {seed}) over "
+        "scenarios and seeds. Click a column header to sort. On a narrow screen the table "
+        "shows its main columns; the rest are on a wider one.</p></details>")
+    other = [n for n in notes if n not in rank_notes]
+    if other:
+        body.append(f"<details class='notes'><summary>Notes ({len(other)})</summary><ul>"
+                    + "".join(f"<li>{escape(n)}</li>" for n in other) + "</ul></details>")
+    body.append("<h2 id='breakdowns'>By axis</h2><p>Median nRMSE of each estimator over the "
+                "scenarios of each value of each axis of the suite, with its 95 % bootstrap "
+                "interval; filter the rows by the same axes under <a href='#all-rows'>every "
+                "row</a>.</p>")
+    for by, t in breakdowns.items():
+        body.append(_breakdown(t, by, order))
     body.append("<h2 id='significance'>Significance</h2>")
     body.append(_significance(summ, tests) if tests else
                 "<p>No pair of estimators to compare.</p>")
@@ -328,18 +391,14 @@ def html_page(df: pd.DataFrame, summ: pd.DataFrame, tests: Sequence[PairedTest],
                     f"<figcaption>{escape(f.caption)}</figcaption></figure>")
     if not figs:
         body.append("<p>No successful rows to plot.</p>")
-    body.append("<h2 id='breakdowns'>Breakdowns</h2>")
-    for by, t in breakdowns.items():
-        if not t.empty:
-            body.append(_breakdown(t, AXES.get(by, by)))
     body.append("<h2 id='all-rows'>Every row</h2><p>Filter by any scenario axis; click a "
                 "row for the profile of its saved estimate.</p>")
     body.append(_filters(df))
     head = "".join(f'<th class="{"t" if c in ("estimator", "scenario") else ""}" '
                    f'data-col="{c}">{escape(_ROW_HEADS.get(c, c))}</th>'
                    for c in _row_columns(df))
-    body.append(f'<div id="rows-wrap"><table id="rows" class="sortable"><thead><tr>{head}'
-                "</tr></thead><tbody></tbody></table></div><div id='profile'></div>")
+    body.append(f'<div id="rows-wrap" class="scroll"><table id="rows" class="sortable"><thead>'
+                f"<tr>{head}</tr></thead><tbody></tbody></table></div><div id='profile'></div>")
     body.append("<h2 id='definitions'>Definitions</h2><dl>")
     for name, unit, text in DEFINITIONS.values():
         body.append(f"<dt>{escape(name)} ({escape(unit)})</dt><dd>{escape(text)}</dd>")

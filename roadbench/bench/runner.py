@@ -40,6 +40,7 @@ import pandas as pd
 
 from roadbench._environment import describe as describe_environment
 from roadbench._version import __version__
+from roadbench.bench.capabilities import skip_not_applicable
 from roadbench.bench.estimator import Estimate, InvalidEstimate, validate_estimate
 from roadbench.bench.forkserver import make_undumpable, serving
 from roadbench.bench.plugins import get_estimator
@@ -308,7 +309,9 @@ def run(
     does. ``oracle`` adds the oracle row of every scenario (default: for world-2 scenarios
     only, so paper-world runs are unchanged). Rows of world-2 scenarios carry ``world``
     and ``sensor``; a store holding rows of another world is refused
-    (:func:`check_world`). Returns a :class:`RunSummary`.
+    (:func:`check_world`). A pair whose estimator cannot use the scenario (its
+    ``requires``) is not run: it gets a ``not applicable`` row, before any drive is
+    simulated (:mod:`roadbench.bench.capabilities`). Returns a :class:`RunSummary`.
     """
     t_start = time.perf_counter()
     if anchors:
@@ -345,6 +348,9 @@ def run(
                          {} if name in (REFERENCE, ORACLE) else options.get(name, {}),
                          vehicle_sha[s.vehicle], key_fp)
 
+    skip = skip_not_applicable({n: infos[n].cls for n in estimators}, scenarios,
+                               (REFERENCE, ORACLE), base_row,
+                               {n: infos[n].version for n in estimators}, store, progress)
     pending: dict[Scenario, list[tuple[str, str]]] = {}
     skipped = n_pending = 0
     for s in scenarios:
@@ -354,6 +360,8 @@ def run(
         if oracle or (oracle is None and s.world != 1):
             names.insert(0, (ORACLE, ORACLE_VERSION))
         for name, version in names:
+            if (s, name) in skip:  # not applicable: its row is written, nothing to run
+                continue
             if row_key(base_row(s, name, version)) in done:
                 skipped += 1
             else:
