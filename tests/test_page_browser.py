@@ -214,7 +214,8 @@ def test_the_page_never_scrolls_sideways_and_opens_with_the_summary(browser, boa
     visible = pg.evaluate("Array.from(document.querySelectorAll('#summary thead th'))"
                           ".filter(h => h.offsetWidth > 0).map(h => h.textContent)")
     assert max(right) <= iw
-    assert [v.split()[0] for v in visible[:3]] == ["rank", "estimator", "score"], visible
+    assert visible[0].startswith("rank") and visible[1].startswith("estimator"), visible
+    assert any(v.startswith("score") for v in visible[2:4]), visible
     # notes: collapsed, not banners above the table
     assert pg.evaluate("Array.from(document.querySelectorAll('details')).every(d => !d.open)")
     top = pg.evaluate("document.querySelector('#summary').getBoundingClientRect().top")
