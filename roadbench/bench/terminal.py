@@ -56,7 +56,12 @@ def interval_text(v: float, lo: float = math.nan, hi: float = math.nan, sig: int
     lo, hi = float(lo), float(hi)
     d = max(_decimals(hi - lo, 2), _decimals(v, least) if v != 0 else 0)
     d = min(d, _decimals(v, sig + 1)) if v != 0 else d
-    return f"{v:.{d}f} [{lo:.{d}f}, {hi:.{d}f}]"
+
+    def f(x: float) -> str:  # never "-0": a value that rounds to zero is 0
+        text = f"{x:.{d}f}"
+        return text.lstrip("-") if float(text) == 0 else text
+
+    return f"{f(v)} [{f(lo)}, {f(hi)}]"
 
 
 @dataclass
