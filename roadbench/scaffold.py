@@ -78,6 +78,9 @@ class {cls}(roadbench.Estimator):
     name = "{name}"
     version = "1"
     description = "a flat road and the nominal vehicle (skeleton)"
+    #: what a scenario must offer, checked before any drive is simulated: on another
+    #: scenario the run skips this estimator ("not applicable"); also sensors=, unknowns=
+    requires = roadbench.Requirements(channels=("acc_front", "acc_rear"))
 
     def estimate(self, task: roadbench.Task) -> roadbench.Estimate:
         """The road under the front and rear wheel (task.n_samples, 2), m, and an

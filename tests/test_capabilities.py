@@ -2,6 +2,7 @@
 the scenario's declared fields before any drive is simulated; a pair it cannot do is a
 ``not applicable`` row, said once per estimator, and no failure on the board."""
 
+import dataclasses
 import itertools
 import json
 
@@ -137,3 +138,20 @@ def test_the_board_leaves_not_applicable_rows_out_of_every_figure(tmp_path, caps
     assert main(["leaderboard", str(tmp_path), "--format", "html", "--out", str(html)]) == 0
     assert "not applicable (not run, not failed): mine" in html.read_text()
     assert PHONE not in html.read_text().split('id="rows-data"')[1]
+    csv = tmp_path / "lb.csv"
+    assert main(["leaderboard", str(tmp_path), "--format", "csv", "--out", str(csv)]) == 0
+    import pandas as pd
+
+    rows = pd.read_csv(csv)
+    assert len(rows) == 13 and (rows["status"] == NOT_APPLICABLE).sum() == 1
+
+
+def test_the_example_plugin_needs_only_the_axle_accelerations(example_plugin):
+    """The example integrates the axle accelerations where no displacement is measured:
+    applicable on the phone grade; not on a scenario that measures no axle acceleration."""
+    cls = get_estimator("axle-displacement").cls
+    assert cls.requires.channels == ("acc_front", "acc_rear")
+    assert unmet(cls, Scenario.parse(PHONE)) is None
+    body_only = dataclasses.replace(Scenario.parse("A-v15-n10-u8-s0"),
+                                    channels=("acc_body", "disp_body"))
+    assert "acc_front, acc_rear" in unmet(cls, body_only)

@@ -17,7 +17,7 @@ from roadbench.bench.anchors import (
     upper_anchor,
 )
 from roadbench.bench.axes import axes_of, axis_breakdown
-from roadbench.bench.capabilities import split_not_applicable
+from roadbench.bench.capabilities import NOT_APPLICABLE, split_not_applicable
 from roadbench.bench.evaluations import hidden_notes, redact, split
 from roadbench.bench.scoring import SCORE_COLUMNS
 from roadbench.bench.statistics import (
@@ -392,8 +392,9 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         run_dir = None  # saved estimates of hidden scenarios are never published
     else:
         b = board(df)
-    if fmt == "csv":
-        return _with_board_columns(b).to_csv(index=False)
+    if fmt == "csv":  # every row: the not-applicable ones too, after the board's
+        na = df[df["status"] == NOT_APPLICABLE] if "status" in df else df.iloc[:0]
+        return pd.concat([_with_board_columns(b), na], ignore_index=True).to_csv(index=False)
     if fmt == "md":
         from roadbench.bench.markdown import leaderboard_md
 

@@ -74,6 +74,8 @@ class AxleDisplacement(roadbench.Estimator):
     name = "axle-displacement"
     version = "1"
     description = "example plugin: road = axle displacement + tyre deflection from the axle"
+    #: the axle accelerations; the displacements are used when measured (the phone has none)
+    requires = roadbench.Requirements(channels=_AXLE_ACC)
 
     def __init__(self, cutoff_hz: float | None = None, drift_hz: float = 0.1) -> None:
         super().__init__(cutoff_hz=cutoff_hz, drift_hz=drift_hz)
