@@ -259,7 +259,7 @@ def _breakdown(table: pd.DataFrame, by: str, order: Sequence[str]) -> str:
     values = list(dict.fromkeys(table[by].tolist()))
     n = table.groupby(by, sort=False)["scenarios"].max()
     head = ["estimator"] + [f'{escape(_f(v) if isinstance(v, float) else str(v))}'
-                            f"<br><small>{int(n[v])} rows</small>" for v in values]
+                            f"<br><small>{int(n[v])} scenarios</small>" for v in values]
     cells = {(r["estimator"], r[by]): r for r in table.to_dict("records")}
     rows = []
     for name in [e for e in order if e in set(table["estimator"])]:
