@@ -35,6 +35,7 @@ nav:
   - Tutorials:
       - A first run: first-run.md
       - Writing an estimator: writing-an-estimator.md
+      - What an estimator needs: capabilities.md
       - Learning with Gymnasium: environments.md
   - Guide:
       - The model: model.md
