@@ -1,6 +1,6 @@
 """The public API after the house moved into floors: every name the README's snippets or the
 design contract (docs/design.md) use imports from ``roadbench``, every subpackage's ``__all__``
-resolves, and the README's Python snippets run as written."""
+resolves, and the user guide's Python snippets run as written."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 import roadbench
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 #: The contract of docs/design.md ("Contract (stable names ...)").
 CONTRACT = ["HalfCar", "RoadProfile", "simulate", "Scenario", "suite", "iri", "Estimator",
@@ -24,7 +24,7 @@ PACKAGES = ["roadbench", "roadbench.physics", "roadbench.scenarios", "roadbench.
 
 
 def python_blocks(text: str) -> list[str]:
-    """The README's ```python blocks, in order."""
+    """A document's ```python blocks, in order."""
     return re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M)
 
 
@@ -72,11 +72,12 @@ def test_unknown_attribute_is_an_attribute_error():
 
 
 def test_readme_usage_snippet_runs_as_written():
-    """README "Using it": the first Python block, exactly as written (a fresh drive, a task,
-    the env). Its values are checked where the snippet leaves them: the Task holds no truth."""
-    code = python_blocks(README.read_text())[0]
+    """docs/first-run.md "Using it": its Python block, exactly as written (a fresh drive, a
+    task, the env). Its values are checked where the snippet leaves them: the Task holds no
+    truth."""
+    code = python_blocks((DOCS / "first-run.md").read_text())[0]
     ns: dict = {}
-    exec(compile(code, "README.md[python 1]", "exec"), ns)  # noqa: S102
+    exec(compile(code, "first-run.md[python 1]", "exec"), ns)  # noqa: S102
     assert ns["drive"].speed == 20.0
     assert {"acc_body", "acc_front"} <= set(ns["meas"].columns)
     assert not hasattr(ns["task"], "truth") and not hasattr(ns["task"], "profile")
@@ -85,9 +86,10 @@ def test_readme_usage_snippet_runs_as_written():
 
 
 def test_readme_plugin_snippet_passes_the_conformance_kit(tmp_path, monkeypatch):
-    """README "Writing an estimator": the plugin file as written (saved as my_estimator.py)
+    """docs/writing-an-estimator.md: the plugin file as written (saved as my_estimator.py)
     defines an estimator that passes roadbench.testing.check_estimator (its own test)."""
-    (tmp_path / "my_estimator.py").write_text(python_blocks(README.read_text())[1])
+    text = (DOCS / "writing-an-estimator.md").read_text()
+    (tmp_path / "my_estimator.py").write_text(python_blocks(text)[0])
     monkeypatch.syspath_prepend(str(tmp_path))
     mod = importlib.import_module("my_estimator")
     try:
