@@ -248,7 +248,9 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     old = numba.config.CACHE_DIR
     try:
         numba.config.CACHE_DIR = env["NUMBA_CACHE_DIR"]
-        loc = caching.UserProvidedCacheLocator(_kernels._horner_pair_py, _kernels.__file__)
+        locator = (getattr(caching, "UserProvidedCacheLocator", None)
+                   or caching._UserProvidedCacheLocator)  # its name before numba 0.60
+        loc = locator(_kernels._horner_pair_py, _kernels.__file__)
         expected_dir = Path(loc.get_cache_path())
     finally:
         numba.config.CACHE_DIR = old
