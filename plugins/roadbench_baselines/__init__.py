@@ -29,6 +29,9 @@ def register_estimators(register):
         register(MVECuckooJ1)
         register(MVECuckooW)
         register(MVEPSO)
+    from roadbench_baselines.ml_wheelbase import MLWheelbase
+
+    register(MLWheelbase)
     try:
         from roadbench_baselines.ekf import EKFAugmented
     except ImportError:

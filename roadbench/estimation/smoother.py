@@ -53,11 +53,9 @@ def road_prior(gd0: float, n_min: float) -> RoadPrior:
 
 def pavement_compliance(pavement: Pavement) -> float:
     """Static deflection per unit point load of the beam on its Pasternak foundation,
-    ``1 / (2 sqrt(k1) sqrt(Gp + 2 sqrt(D k1)))``, m/N (0 for a rigid road)."""
-    if pavement.k1 <= 0:
-        return 0.0
-    return 1.0 / (2.0 * np.sqrt(pavement.k1) * np.sqrt(pavement.Gp
-                                                      + 2.0 * np.sqrt(pavement.Dx * pavement.k1)))
+    ``1 / (2 sqrt(k1) sqrt(Gp + 2 sqrt(D k1)))``, m/N (0 for a rigid road):
+    :meth:`Pavement.static_compliance`."""
+    return pavement.static_compliance()
 
 
 @dataclass(frozen=True)

@@ -129,6 +129,15 @@ class Pavement:
             if getattr(self, name) <= 0:
                 raise ValueError(f"pavement parameter {name} must be positive")
 
+    def static_compliance(self) -> float:
+        """Static deflection per unit point load of the beam on its Pasternak foundation
+        (infinite beam, elastic layers), ``1 / (2 sqrt(k1) sqrt(Gp + 2 sqrt(Dx k1)))``,
+        m/N (0 for a rigid road, ``k1 = 0``)."""
+        if self.k1 <= 0:
+            return 0.0
+        return 1.0 / (2.0 * math.sqrt(self.k1) * math.sqrt(self.Gp
+                                                           + 2.0 * math.sqrt(self.Dx * self.k1)))
+
     # ------------------------------------------------------------- section properties
     @property
     def h0(self) -> float:

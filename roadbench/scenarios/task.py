@@ -49,7 +49,11 @@ class Task:
       ``sensor_noise_std`` (per channel: the grade's white noise std of one sample, SI,
       on top of the proportional ``noise_pct``) and ``bias_std`` (per channel offset
       std, SI). ``dt`` is then the sensor's sample period and every channel arrives at
-      that rate.
+      that rate. Every world: ``pavement_compliance``, the pavement's static point
+      compliance (m/N, :meth:`roadbench.physics.pavement.Pavement.static_compliance`) in
+      series with each tyre. It is public knowledge in the sense a road agency's
+      structural design of the road (layer moduli and thicknesses, subgrade modulus) is:
+      a property of the road type, not of the vehicle or the drive.
     """
 
     scenario_id: str
@@ -231,7 +235,9 @@ def make_task(scenario: Scenario | str, cache: DriveCache | None = None) -> tupl
         x0_mean=x0_mean,
         x0_cov=x0_cov,
         noise_pct=scenario.noise_pct,
-        meta={"state_names": STATE_NAMES, "window_m": scenario.window} | sensor_meta,
+        meta={"state_names": STATE_NAMES, "window_m": scenario.window,
+              "pavement_compliance": Pavement(L=scenario.length).static_compliance()}
+        | sensor_meta,
     )
     return task, Truth(scenario=scenario, vehicle=vehicle, drive=drive, window=(i0, i1),
                        stride=stride, noise=noise)
