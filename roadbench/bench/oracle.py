@@ -1,9 +1,17 @@
 """The ``oracle`` row: what a perfect estimator could reach (trusted parent only).
 
-:func:`oracle_estimate` runs :func:`roadbench.estimation.smoother.oracle_smoother` with
-the truth's vehicle, pavement compliance, the road's true class spectrum and the true
-noise statistics of every channel. It is computed like the ``reference`` row and
-returns the true parameters.
+Version 2 (:func:`oracle_estimate`): the posterior mean of the one-road model
+(:func:`roadbench.estimation.oneroad.oneroad_smoother`): one road under both wheels, the
+rear wheel on the front's road one wheelbase later (fractional delays exact), with the
+truth's vehicle, pavement compliance, the road's true class spectrum (its first-order
+fit, :func:`~roadbench.estimation.smoother.road_prior`) and the true noise statistics
+(white noise of every source, offsets) of every channel. The anti-aliasing filter of a
+decimating grade acts on all channels alike, so it is the same as filtering the road
+(the model's road is then the filtered one, which is what the samples can resolve).
+
+Version 1 (:func:`oracle_v1_estimate`, kept for history: the rows of committed stores
+are version 1): the RTS smoother of the same truths with the two wheels' roads taken as
+independent inputs. Both return the true parameters.
 """
 
 from __future__ import annotations
@@ -15,11 +23,12 @@ from roadbench.estimation.smoother import oracle_smoother, pavement_compliance, 
 from roadbench.physics.pavement import Pavement
 from roadbench.scenarios.task import Task, Truth
 
-__all__ = ["oracle_estimate", "oracle_inputs"]
+__all__ = ["oracle_estimate", "oracle_inputs", "oracle_v1_estimate", "oneroad_inputs"]
 
 
 def oracle_inputs(task: Task, truth: Truth) -> dict:
-    """The true model of a scenario as keyword arguments of ``oracle_smoother``."""
+    """The true model of a scenario as keyword arguments of ``oracle_smoother``
+    (version 1)."""
     meta = truth.drive.meta.get("profile_meta", {})
     prior = road_prior(float(meta["gd0"]), float(meta["n_min"]))
     channels = list(task.channels)
@@ -34,8 +43,26 @@ def oracle_inputs(task: Task, truth: Truth) -> dict:
     }
 
 
+def oneroad_inputs(task: Task, truth: Truth) -> dict:
+    """The true model of a scenario as keyword arguments of ``oneroad_smoother``
+    (version 2): the version-1 truths with the road prior as AR(1) on the nodes."""
+    kw = oracle_inputs(task, truth)
+    prior = kw.pop("prior")
+    dx = task.speed * task.dt
+    return kw | {"road_var": prior.variance, "road_rho": float(np.exp(-prior.alpha * dx))}
+
+
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
-    """The oracle's :class:`Estimate`: smoothed roughness (N, 2) m, states, the true
-    parameters."""
+    """The oracle's :class:`Estimate` (version 2): the one-road posterior mean, (N, 2) m,
+    its states, the true parameters."""
+    from roadbench.estimation.oneroad import oneroad_smoother
+
+    res = oneroad_smoother(y=task.y(), **oneroad_inputs(task, truth))
+    return Estimate(profile=res.profile, parameters=dict(truth.parameters), states=res.states,
+                    info={"cg_iterations": res.iterations, "cg_residual": res.residual})
+
+
+def oracle_v1_estimate(task: Task, truth: Truth) -> Estimate:
+    """Version 1: the two-road RTS smoother's :class:`Estimate`."""
     profile, states, _ = oracle_smoother(y=task.y(), **oracle_inputs(task, truth))
     return Estimate(profile=profile, parameters=dict(truth.parameters), states=states)

@@ -60,9 +60,10 @@ __all__ = ["run", "RunSummary", "RunInterrupted", "scenario_config", "REFERENCE"
 
 REFERENCE = "reference"
 REFERENCE_VERSION = "1"
-#: The oracle row (world 2): the RTS smoother of the true model (roadbench.bench.oracle).
+#: The oracle row (world 2): the one-road posterior mean of the true model
+#: (roadbench.bench.oracle; version 1, in older stores: the two-road RTS smoother).
 ORACLE = "oracle"
-ORACLE_VERSION = "1"
+ORACLE_VERSION = "2"
 
 
 @dataclass

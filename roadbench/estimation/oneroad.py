@@ -141,13 +141,20 @@ def _step_matrices(a: np.ndarray, g: np.ndarray, dt: float, frac: float):
 
 def oneroad_model(vehicle: HalfCar, channels: list[str] | tuple[str, ...], dt: float,
                   speed: float, n_samples: int, compliance: float = 0.0,
-                  road_filter: np.ndarray | None = None, substeps: int = 1) -> OneRoadModel:
+                  road_filter: np.ndarray | None = None, substeps: int = 1,
+                  interpolation: str = "linear") -> OneRoadModel:
     """The :class:`OneRoadModel` of ``vehicle`` measured on ``channels`` every ``dt`` s at
     ``speed`` m/s over ``n_samples`` samples; tyres in series with the pavement's static
     ``compliance`` (m/N); ``road_filter``: FIR taps (odd length, centred, on the node
     grid) applied to the nodes before the wheels read them (None: none); ``substeps``:
     road nodes (and integration steps) per sample (the measurements are on every
-    ``substeps``-th node)."""
+    ``substeps``-th node); ``interpolation``: ``"linear"`` (the road is piecewise linear
+    between nodes: the rear input has a kink where it crosses a node, integrated exactly)
+    or ``"cubic"`` (a band-limited road, e.g. after a grade's anti-aliasing filter: the
+    rear's samples are the cubic-convolution interpolation (Keys, a = -1/2) of the four
+    nearest nodes, and both inputs are linear between their samples)."""
+    if interpolation not in ("linear", "cubic"):
+        raise ValueError(f"interpolation must be 'linear' or 'cubic', got {interpolation!r}")
     c = float(compliance)
     veh = vehicle.replace(kt1=vehicle.kt1 / (1.0 + vehicle.kt1 * c),
                           kt2=vehicle.kt2 / (1.0 + vehicle.kt2 * c))
@@ -162,8 +169,9 @@ def oneroad_model(vehicle: HalfCar, channels: list[str] | tuple[str, ...], dt: f
     frac = d - di
     if frac < 1e-9:
         frac = 0.0
+    cubic = interpolation == "cubic" and frac > 0
     half = 0 if road_filter is None else (len(road_filter) - 1) // 2
-    offset = di + 1 + half  # array index of node 0
+    offset = di + 1 + half + (1 if cubic else 0)  # array index of node 0
     n_nodes = offset + n + half
     k = np.arange(n)
     rows, cols, vals = [], [], []
@@ -181,18 +189,36 @@ def oneroad_model(vehicle: HalfCar, channels: list[str] | tuple[str, ...], dt: f
             vals.append(weight * tap)
 
     put(k, k, np.ones(n))  # front: node k
-    # rear at position k - d: nodes k - di - 1 (weight frac) and k - di (1 - frac)
-    put(n + k, k - di, np.full(n, 1.0 - frac))
-    if frac > 0:
+    if cubic:  # rear at k - di - frac from nodes k - di - 2 .. k - di + 1
+        for node, wgt in zip((k - di + 1, k - di, k - di - 1, k - di - 2),
+                             _keys_weights(frac), strict=True):
+            put(n + k, node, np.full(n, wgt))
+    else:  # rear at position k - d: nodes k - di - 1 (weight frac) and k - di (1 - frac)
+        put(n + k, k - di, np.full(n, 1.0 - frac))
+    if frac > 0 and not cubic:
         put(n + k, k - di - 1, np.full(n, frac))
         put(2 * n + k, k - di, np.ones(n))  # the node the rear crosses within step k
     B = scipy.sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(3 * n, n_nodes))
-    Phi, F0, F1, R0, Rm, R1 = _step_matrices(a, g, dt, frac)
+    Phi, F0, F1, R0, Rm, R1 = _step_matrices(a, g, dt, 0.0 if cubic else frac)
     return OneRoadModel(n=n, m=len(channels), n_nodes=n_nodes, offset=offset, B=B,
                         Phi=Phi, F0=F0, F1=F1, R0=R0, Rm=Rm, R1=R1, C=cm, Hf=h[:, 0],
                         Hr=h[:, 1], delay=d, step=step, info={"delay_nodes": d})
+
+
+def _keys_weights(frac: float) -> tuple[float, float, float, float]:
+    """Cubic-convolution weights (Keys 1981, a = -1/2) of the nodes at offsets
+    ``+1, 0, -1, -2`` for a point ``frac`` (0..1) behind node 0."""
+    def w(x):
+        x = abs(x)
+        if x <= 1:
+            return 1.5 * x**3 - 2.5 * x**2 + 1.0
+        if x < 2:
+            return -0.5 * x**3 + 2.5 * x**2 - 4.0 * x + 2.0
+        return 0.0
+
+    return w(1 + frac), w(frac), w(1 - frac), w(2 - frac)
 
 
 # --------------------------------------------------------------------------- kernels
@@ -317,6 +343,7 @@ def oneroad_smoother(
     max_iter: int = 3000,
     x0: np.ndarray | None = None,
     substeps: int = 1,
+    interpolation: str = "linear",
 ) -> OneRoadResult:
     """The posterior mean of the one-road model (module docstring) given ``y`` (N, m):
     a :class:`OneRoadResult`. ``road_var`` (m^2) and ``road_rho`` (per node) are the AR(1)
@@ -324,10 +351,12 @@ def oneroad_smoother(
     channels' white-noise and offset std (SI); ``x0_mean``, ``x0_cov`` the first state's
     prior. ``tol``: relative residual at which the conjugate gradients stop; ``x0``: a
     starting guess of ``theta`` (e.g. a previous solution); ``substeps``: road nodes per
-    sample (1: the nodes are the samples' positions)."""
+    sample (1: the nodes are the samples' positions); ``interpolation``: of the rear
+    wheel's road between nodes (:func:`oneroad_model`)."""
     y = np.asarray(y, float)
     n, m = y.shape
-    model = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps)
+    model = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps,
+                          interpolation)
     road_rho = road_rho ** (1.0 / model.step)  # the prior's correlation per node
     rinv = 1.0 / np.asarray(noise_std, float) ** 2
     bias_std = np.asarray(bias_std, float)
@@ -371,22 +400,35 @@ def oneroad_smoother(
 
 
 def _preconditioner(model, matvec, nz, dim, p0inv, binv):
-    """Block-diagonal: a circulant of the node block (its column at the middle node, the
-    stationary interior, by FFT) and the exact diagonal blocks of ``v_0`` and offsets."""
-    e = np.zeros(dim)
-    c = nz // 2
-    e[c] = 1.0
-    col = matvec(e)[:nz]
-    kern = np.zeros(nz)
-    # symmetric kernel around c, wrapped onto a circle of nz nodes
-    lags = np.arange(nz) - c
-    kern[lags % nz] = col
-    # symmetrise: average lag l and -l
-    kern = 0.5 * (kern + np.roll(kern[::-1], 1))
-    eig = np.fft.rfft(kern).real
-    floor = 1e-3 * float(np.median(np.abs(eig)))
-    eig = np.maximum(eig, floor)
-    # the v0 / offsets blocks: their exact diagonal block of the matrix
+    """Block-diagonal: a (block-)circulant of the node block and the exact diagonal blocks
+    of ``v_0`` and offsets. The node block is shift-invariant in its interior with the
+    period ``M = model.step`` (one measured node in M): its kernels, the columns of M
+    consecutive middle nodes, give an M x M matrix per frequency of the polyphase
+    components (M = 1: a plain circulant), inverted by FFT."""
+    M = model.step
+    P = nz // M  # polyphase length; nodes beyond P M get the diagonal only
+    c = (P // 2) * M
+    kern = np.zeros((M, M, P))  # kern[i, j, l]: node (p M + i) from node ((p - l) M + j)
+    diag = np.zeros(nz)
+    for j in range(M):
+        e = np.zeros(dim)
+        e[c + j] = 1.0
+        col = matvec(e)[:nz]
+        diag[c + j] = col[c + j]
+        idx = np.arange(P * M)
+        p_, i_ = np.divmod(idx, M)
+        lag = (p_ - c // M) % P
+        kern[i_, j, lag] = col[:P * M]
+    # symmetrise: K_ij(l) = K_ji(-l)
+    kern = 0.5 * (kern + np.transpose(np.roll(kern[:, :, ::-1], 1, axis=2), (1, 0, 2)))
+    khat = np.fft.fft(kern, axis=2)  # (M, M, P)
+    khat = np.transpose(khat, (2, 0, 1))  # (P, M, M) Hermitian per frequency
+    khat = 0.5 * (khat + np.conj(np.transpose(khat, (0, 2, 1))))
+    lam, vec = np.linalg.eigh(khat)
+    floor = 1e-3 * float(np.median(np.abs(lam)))
+    lam = np.maximum(lam, floor)
+    kinv = np.einsum("fij,fj,fkj->fik", vec, 1.0 / lam, np.conj(vec))
+    tail_diag = np.full(nz - P * M, float(np.median(diag[c:c + M])))
     blocks = []
     for start, size in ((nz, 8), (nz + 8, dim - nz - 8)):
         if size == 0:
@@ -401,7 +443,11 @@ def _preconditioner(model, matvec, nz, dim, p0inv, binv):
 
     def apply(r):
         out = np.empty_like(r)
-        out[:nz] = np.fft.irfft(np.fft.rfft(r[:nz]) / eig, n=nz)
+        poly = r[:P * M].reshape(P, M)  # poly[p, i] = node p M + i
+        rh = np.fft.fft(poly, axis=0)
+        sol = np.einsum("fik,fk->fi", kinv, rh)
+        out[:P * M] = np.fft.ifft(sol, axis=0).real.ravel()
+        out[P * M:nz] = r[P * M:nz] / tail_diag
         out[nz:nz + 8] = blocks[0] @ r[nz:nz + 8]
         if blocks[1] is not None:
             out[nz + 8:] = blocks[1] @ r[nz + 8:]
