@@ -2,9 +2,10 @@
 smoother at the estimate.
 
 Both wheels run over one road, the rear one wheelbase after the front. The unknown
-parameters, the road's ISO 8608 level and the pavement's loss are fitted by the Whittle
-likelihood of the whole record (:mod:`roadbench.estimation.whittle`: the wheelbase delay
-an exact phase factor, analytic gradient, L-BFGS-B); the profile is then the posterior
+parameters, the road's ISO 8608 level and the pavement's loss are fitted by the debiased
+Whittle likelihood of the whole record (:mod:`roadbench.estimation.whittle`: the
+wheelbase delay an exact phase factor, the finite record's leakage exact in expectation,
+analytic gradient, L-BFGS-B); the profile is then the posterior
 mean of the one-road model at the estimate (:func:`roadbench.estimation.oneroad.
 oneroad_smoother`, the oracle's smoother with the estimated vehicle and road level and
 the stated noise). It uses only the task: the stated noise (``noise_pct`` and the grade's
@@ -18,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from roadbench.bench.estimator import Estimate, Estimator
+from roadbench.physics.grades import SIMULATION_RATE_HZ
 
 #: Lower end of the road's spectrum assumed by the smoother's prior (cycles/m): the
 #: ISO 8608 band's lower limit (0.011 cycles/m, a 90 m wave), longer than the window.
@@ -31,7 +33,7 @@ class MLWheelbase(Estimator):
     version = "1"
     description = ("maximum likelihood (Whittle) with the rear wheel on the front's road one "
                    "wheelbase later, then the one-road posterior-mean smoother; every grade")
-    defaults = {"f_max": 60.0, "f_min": 0.5}
+    defaults = {"f_max": 40.0, "f_min": 0.5}
 
     def estimate(self, task) -> Estimate:
         from roadbench.estimation.oneroad import oneroad_smoother
@@ -44,10 +46,14 @@ class MLWheelbase(Estimator):
         std = noise_std(task, channels)
         compliance = float(task.meta.get("pavement_compliance", 0.0))
         y_all = task.record[channels].to_numpy()
+        sensor = task.meta.get("sensor") or {}
+        # a decimating grade's anti-aliasing filter (scipy.signal.decimate's FIR, from the
+        # simulation rate: sensors.measure_sensor) shapes the road's part of the spectrum
+        gq = int(round(SIMULATION_RATE_HZ / float(sensor["rate_hz"]))) if sensor else 1
         data = whittle_data(y_all, 1.0 / task.dt, channels, task.speed, std,
-                            f_min=float(opts["f_min"]), f_max=float(opts["f_max"]))
-        fit = whittle_fit(task.nominal, tuple(task.unknowns), task.bounds, data, compliance,
-                          start={p: getattr(task.vehicle(), p) for p in task.unknowns})
+                            f_min=float(opts["f_min"]), f_max=float(opts["f_max"]),
+                            grade_decimation=gq, grade_fs=SIMULATION_RATE_HZ, n_min=N_MIN)
+        fit = whittle_fit(task.nominal, tuple(task.unknowns), task.bounds, data, compliance)
         vehicle = task.vehicle(fit.values)
         prior = road_prior(fit.gd0, N_MIN)
         dx = task.speed * task.dt
