@@ -115,8 +115,8 @@ def whittle_data(y: np.ndarray, fs: float, channels, speed: float, noise_std: np
         filt2 = filt2 * decimation_response(grade_decimation, f2, grade_fs) ** 2
     return WhittleData(fs=fs2, n=n, bins=bins, Y=Y[bins], r_w=r,
                        noise_psd=np.asarray(noise_std, float) ** 2 / fs,
-                       filt2=filt2, noise_filt2=noise_filt2, channels=tuple(channels), speed=float(speed),
-                       n_min=float(n_min))
+                       filt2=filt2, noise_filt2=noise_filt2, channels=tuple(channels),
+                       speed=float(speed), n_min=float(n_min))
 
 
 def _selector(channels):
