@@ -57,3 +57,20 @@ def test_recovers_the_true_vehicle_on_noise_free_data(scenario_id):
     # and the start was far: the nominal vehicle is off by several percent
     start = {p: abs(getattr(task.nominal, p) / truth[p] - 1.0) for p in truth}
     assert max(start.values()) > 0.03, start
+    # a rigid road, noise-free: the stated noise is below the model's floor, and said so
+    assert any(w.startswith("noise below the model error") for w in est.info["warnings"])
+    assert not any(w.startswith("lift-off") for w in est.info["warnings"])
+
+
+@pytest.mark.ci
+def test_declares_lift_off(tmp_path):
+    """A car on class C at 25 m/s lifts off (the simulator's unilateral contact: airborne
+    on 0.4-0.5 % of the drive's samples); the estimate says so."""
+    from roadbench.scenarios.cache import DriveCache
+    from roadbench.scenarios.task import make_task
+
+    task, truth = make_task("w2-C-v25-n0-u8-car-ideal-s0", DriveCache(tmp_path))
+    assert truth.drive.airborne.any()
+    est = MLWheelbase().estimate(task)
+    assert any(w.startswith("lift-off") for w in est.info["warnings"]), est.info
+    assert min(est.info["min_load_ratio"]) < 0.05
