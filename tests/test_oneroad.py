@@ -134,3 +134,32 @@ def test_rear_wheel_reads_the_front_road_one_wheelbase_later():
     relb = np.sqrt(np.mean((yb - acc[:, 3]) ** 2)) / np.sqrt(np.mean(acc[:, 3] ** 2))
     print("relb", relb)
     assert relb > 20 * rel[3]
+
+
+@pytest.mark.ci
+def test_smoother_recovers_a_known_road_from_a_noise_free_simulated_drive():
+    # the simulator's drive over a rigid road (the truck: 5.5 m = 440 samples of 12.5 mm,
+    # an integer delay), every channel noise-free: the posterior mean is the road itself
+    from roadbench.estimation.smoother import road_prior
+    from roadbench.physics.sensors import measure
+    from roadbench.scenarios.scenario import Scenario
+    from roadbench.scenarios.task import PRIOR_STD
+
+    s = Scenario.coerce("w2-A-v25-n0-u8-truck-ideal-s0")
+    veh = s.true_vehicle()
+    profile = RoadProfile.iso8608(s.road_class, 148.0, 0.005, 5, x_start=-8.0)
+    drive = simulate(profile, vehicle=veh, pavement=Pavement(L=140.0), speed=s.speed,
+                     dt=s.dt, coupled=False)
+    idx = np.flatnonzero(drive.window(*s.window))
+    i0, i1 = int(idx[0]), int(idx[-1]) + 1
+    y = measure(drive, s.channels, 0.0, 0)[list(s.channels)].to_numpy()[i0:i1]
+    rms = np.sqrt(np.mean(y**2, axis=0))
+    prior = road_prior(16e-6, 0.011)
+    res = oneroad_smoother(veh, y, list(s.channels), s.dt, s.speed, road_var=prior.variance,
+                           road_rho=float(np.exp(-prior.alpha * s.speed * s.dt)),
+                           noise_std=1e-6 * rms, bias_std=np.zeros(len(s.channels)),
+                           x0_mean=drive.states[i0], x0_cov=np.diag(PRIOR_STD**2))
+    true = drive.roughness[i0:i1]
+    err = (res.profile - true) - (res.profile - true).mean(axis=0)
+    # measured 2.9e-11 of the road's RMS
+    assert np.sqrt(np.mean(err**2)) < 1e-8 * np.std(true), np.sqrt(np.mean(err**2))
