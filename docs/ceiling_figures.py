@@ -1,6 +1,6 @@
 """The ceiling's figures (docs/ceiling.md) from a run with the one-road oracle.
 
-    python docs/ceiling_figures.py RUN_DIR [BOARD_DIR]
+    python docs/ceiling_figures.py RUN_DIR [BOARD_DIR] [--seeds 0,1]
 
 RUN_DIR holds rows of ``oracle`` (version 2, the one-road posterior mean),
 ``ml-wheelbase`` and ``mve-cuckoo-w``; BOARD_DIR (default ``leaderboard/runs/standard``)
@@ -10,6 +10,7 @@ median nRMSE over the oracle's, the share within 1.2x and 1.5x; the median mean 
 error and the share within 0.5 % and 2 %; the median CPU seconds per estimate; the share
 of scenarios on which each built-in (and the reference) is more than 5 % below the
 oracle; the one-road oracle against the two-road one, noise-free and noisy apart.
+``--seeds``: only the scenarios of those seeds.
 """
 
 from __future__ import annotations
@@ -35,14 +36,26 @@ def _wide(df: pd.DataFrame, col: str) -> pd.DataFrame:
 
 
 def main(argv: list[str]) -> int:
+    seeds = None
+    if "--seeds" in argv:
+        i = argv.index("--seeds")
+        try:
+            seeds = {int(v) for v in argv[i + 1].split(",")}
+        except (IndexError, ValueError):
+            print("--seeds takes a comma-separated list of integers", file=sys.stderr)
+            return 2
+        argv = argv[:i] + argv[i + 2:]
     if not argv or len(argv) > 2:
-        print("usage: python docs/ceiling_figures.py RUN_DIR [BOARD_DIR]", file=sys.stderr)
+        print("usage: python docs/ceiling_figures.py RUN_DIR [BOARD_DIR] [--seeds 0,1]",
+              file=sys.stderr)
         return 2
     run = _ok(argv[0])
     board = _ok(argv[1] if len(argv) > 1 else "leaderboard/runs/standard")
     run = run[(run["estimator"] != "oracle") | (run["version"].astype(str) == "2")]
     nr, pe, cpu = _wide(run, "nrmse"), _wide(run, "param_error_pct"), _wide(run, "cpu_s")
     ids = nr.dropna(subset=["oracle", "ml-wheelbase"]).index
+    if seeds is not None:
+        ids = ids[[int(i.rsplit("-s", 1)[1]) in seeds for i in ids]]
     oracle = nr.loc[ids, "oracle"]
     noise_free = ids.str.contains("-n0-")
     print(f"{len(ids)} scenarios ({int(noise_free.sum())} noise-free); ids: "
