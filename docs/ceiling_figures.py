@@ -85,6 +85,10 @@ def main(argv: list[str]) -> int:
         where = f"  [{', '.join(below.index)}]" if len(below) else ""
         print(f"  {name:18s} on {len(below):2d} of {len(r)} ({share:4.1f} %)"
               f"  lowest ratio {r.min():.3f}{where}")
+    if "mve-cuckoo-w" in others:
+        d = (nr.loc[ids, "mve-cuckoo-w"] / others["mve-cuckoo-w"] - 1).abs()
+        print(f"  (this run's mve-cuckoo-w against BOARD_DIR's: largest relative difference "
+              f"{d.max():.1e})")
     v1 = _wide(board[board["estimator"] == "oracle"], "nrmse").reindex(ids)["oracle"]
     q = oracle / v1
     print("\none-road oracle / two-road oracle (version 1, BOARD_DIR):")
