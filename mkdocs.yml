@@ -41,6 +41,7 @@ nav:
       - The model: model.md
       - The worlds: world.md
       - Results: results.md
+      - The ceiling: ceiling.md
       - The paper, reproduced: paper.md
       - Validation: validation.md
       - Performance: performance.md
