@@ -1,0 +1,479 @@
+"""The trust boundary of a hidden run: every estimate in a bubblewrap sandbox.
+
+The trusted process (the runner, which holds the key and every ``Truth``) never imports
+a plugin and never touches a path a sandboxed process can write. It starts, per thread,
+one server under ``bwrap`` (:mod:`roadbench.bench.cell`): new user, pid, network, IPC,
+UTS and cgroup namespaces, ``--die-with-parent``, a read-only view of only the system
+directories, the Python installation, the import roots of roadbench and of the plugins
+and a verified read-only copy of roadbench's compiled kernels; a private size-capped
+tmpfs as ``/tmp`` (and ``HOME``). When the trusted side is root, bwrap itself runs as
+the unprivileged ``ROADBENCH_WORKER_USER`` (default ``nobody``), so the sandbox is not
+the owner of root's files either. Each estimate is a further cell inside it, in new
+namespaces of its own (:mod:`roadbench.bench.cell`).
+
+The task goes in over the server's stdin and the answer comes back over its stdout, both
+pipes this process owns, as length-prefixed frames it reads with a cap computed from
+the task and parses without pickle (:mod:`roadbench.bench.wire`). Wall time is this
+process's clock; CPU time is the kernel's account of the server's reaped children
+(``/proc/<server>/stat`` ``cutime + cstime``, which holds the estimate and everything it
+started), never a number the estimate reports. A failed row's error is one of the fixed
+:data:`ERRORS`. See docs/security.md.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.metadata
+import importlib.util
+import json
+import os
+import re
+import select
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from roadbench.bench import wire
+from roadbench.bench.estimator import Estimate
+
+if TYPE_CHECKING:
+    from roadbench.bench.worker import WorkerResult
+    from roadbench.scenarios.task import Task
+
+__all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
+           "DiscoveredEstimator", "check_outside_view"]
+
+INSTALL_HINT = ("a hidden run sandboxes every estimate with bubblewrap (bwrap), which is "
+                "not installed: apt-get install bubblewrap")
+#: The only error texts a hidden row can carry (worker text never reaches a row).
+ERRORS = {
+    "timeout": "timeout: exceeded the run's --timeout",
+    "exception": "failed: the estimator raised an exception",
+    "memory": "failed: the estimator exceeded its memory limit",
+    "exit": "failed: the estimator exited",
+    "setup": "failed: the estimate's sandbox could not be set up",
+    "crash": "failed: the estimate ended without an answer (crash or signal)",
+    "oversized": "failed: the answer exceeded its size cap",
+    "malformed": "failed: the answer was malformed",
+    "invalid": "invalid: the estimate breaks the contract (shape, finiteness, parameters)",
+    "sandbox": "failed: the sandbox server failed",
+}
+#: Where the kernel cache copy appears in the sandbox.
+KERNEL_DIR = "/run/roadbench-kernels"
+_START_TIMEOUT_S = 180.0
+_KILL_WAIT_S = 10.0
+_POLL_S = 0.05
+_TMPFS_BYTES = 256 << 20
+_DISCOVERY_CAP = 1 << 18
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,63}$")
+_VERSION = re.compile(r"^[A-Za-z0-9._+-]{1,32}$")
+
+
+def require_bwrap() -> str:
+    """The path of ``bwrap``; :class:`~roadbench.bench.worker.SandboxError` with the
+    install hint when it is not on ``PATH``."""
+    from roadbench.bench.worker import SandboxError
+
+    path = shutil.which("bwrap")
+    if path is None:
+        raise SandboxError(INSTALL_HINT)
+    return path
+
+
+def _top_level_roots() -> set[str]:
+    """Import roots of roadbench and of every plugin, found without importing a plugin
+    (``importlib.util.find_spec`` of top-level names; a ``ROADBENCH_PLUGIN_MODULES``
+    module not on ``sys.path`` is looked for in the current directory, as at import)."""
+    import roadbench
+
+    roots = {str(Path(roadbench.__file__).resolve().parent)}
+    names = {ep.module.split(".")[0]
+             for ep in importlib.metadata.entry_points(group="roadbench")}
+    extra = [m.strip().split(".")[0] for m in
+             os.environ.get("ROADBENCH_PLUGIN_MODULES", "").split(",") if m.strip()]
+    for name in [*names, *extra]:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            spec = None
+        if spec is None:
+            if name in extra:
+                roots.add(os.getcwd())
+            continue
+        locs = list(spec.submodule_search_locations or []) or (
+            [str(Path(spec.origin).parent)] if spec.origin else [])
+        roots.update(str(Path(loc).resolve()) for loc in locs)
+    return roots
+
+
+def view() -> list[str]:
+    """The host directories a sandbox sees read-only (besides ``/usr`` and the kernel
+    copy): the Python installation and virtual environment, the import roots of roadbench
+    and of the plugins and every absolute ``PYTHONPATH`` entry; nested ones dropped."""
+    paths = {os.path.realpath(sys.base_prefix), os.path.realpath(sys.prefix),
+             str(Path(sys.prefix).absolute())}
+    paths |= _top_level_roots()
+    paths |= {os.path.realpath(e) for e in os.environ.get("PYTHONPATH", "").split(
+        os.pathsep) if e and os.path.isdir(e)}
+    paths = {p for p in paths if os.path.isdir(p) and not p.startswith("/usr/")}
+    keep: list[str] = []
+    for p in sorted(paths, key=len):
+        if not any(Path(p).is_relative_to(k) for k in keep):
+            keep.append(p)
+    return sorted(keep)
+
+
+def check_outside_view(paths: dict[str, Path | str | None]) -> None:
+    """:class:`~roadbench.bench.worker.SandboxError` if any of ``paths`` (what: path; the
+    key file, the run directory) lies inside the sandbox's view."""
+    from roadbench.bench.worker import SandboxError
+
+    shown = [Path(p) for p in [*view(), "/usr"]]
+    for what, p in paths.items():
+        if p is None:
+            continue
+        real = Path(os.path.realpath(p))
+        for v in shown:
+            if real.is_relative_to(v):
+                raise SandboxError(f"{what} {p} is inside {v}, which every sandboxed "
+                                   "estimate can read: move it elsewhere")
+
+
+class _Kernels:
+    """A private copy of roadbench's compiled numba kernels, laid out as numba's
+    ``NUMBA_CACHE_DIR`` locator expects, with the SHA-256 of every file (the server
+    checks them before numba reads one)."""
+
+    def __init__(self) -> None:
+        from roadbench.estimation import _kernels
+
+        src = Path(_kernels.__file__).resolve().parent
+        self.dir = Path(tempfile.mkdtemp(prefix="roadbench-kernels-"))
+        self.manifest: dict[str, str] = {}
+        # numba.core.caching._CacheLocator.get_suitable_cache_subpath
+        sub = f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
+        (self.dir / sub).mkdir()
+        for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]"):
+            for f in sorted((src / "__pycache__").glob(pattern)):
+                data = f.read_bytes()
+                (self.dir / sub / f.name).write_bytes(data)
+                os.chmod(self.dir / sub / f.name, 0o644)
+                self.manifest[f"{sub}/{f.name}"] = hashlib.sha256(data).hexdigest()
+        os.chmod(self.dir / sub, 0o755)
+        os.chmod(self.dir, 0o755)  # root-owned, writable by nobody else
+
+    def close(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _env(manifest: dict[str, str]) -> dict[str, str]:
+    """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
+    but the plugin selection, no key, no host paths but the import path."""
+    env = {**({"RB_DEBUG": "1"} if os.environ.get("RB_DEBUG") else {}), "PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
+           "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest)}
+    for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES"):
+        if k in os.environ:
+            env[k] = os.environ[k]
+    for k, v in os.environ.items():
+        if k.startswith("NUMBA_") and k != "NUMBA_CACHE_DIR":
+            env[k] = v
+    entries = [os.path.abspath(e) for e in os.environ.get("PYTHONPATH", "").split(
+        os.pathsep) if e]
+    if os.environ.get("ROADBENCH_PLUGIN_MODULES", "").strip():
+        entries.append(os.getcwd())  # where an unpackaged plugin module is looked for
+    if entries:
+        env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(entries))
+    return env
+
+
+def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
+    from roadbench.bench.worker import _sandbox_prefix
+
+    cmd = [*_sandbox_prefix(True), bwrap, "--unshare-all", "--die-with-parent",
+           "--new-session", "--as-pid-1", "--clearenv", "--ro-bind", "/usr", "/usr"]
+    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.islink(d):
+            cmd += ["--symlink", os.readlink(d), d]
+        elif os.path.isdir(d):
+            cmd += ["--ro-bind", d, d]
+    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
+        cmd += ["--ro-bind-try", f, f]
+    cmd += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs",
+            "/tmp", "--size", str(16 << 20), "--tmpfs", "/dev/shm"]
+    for p in view():
+        cmd += ["--ro-bind", p, p]
+    exe = Path(sys.executable).absolute()
+    if not any(exe.is_relative_to(p) for p in view()):
+        cmd += ["--ro-bind", str(exe), str(exe)]
+    cmd += ["--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
+            "--remount-ro", "/"]
+    for k, v in _env(kernels.manifest).items():
+        cmd += ["--setenv", k, v]
+    cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), str(exe), "-m",
+            "roadbench.bench.cell"]
+    return cmd
+
+
+class _Server:
+    """One sandbox server (see the module docstring), used by one thread at a time."""
+
+    def __init__(self, command: Any) -> None:
+        info_r, info_w = os.pipe()
+        try:
+            self.proc = subprocess.Popen(
+                command(info_w), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=None if os.environ.get("RB_DEBUG") else subprocess.DEVNULL, pass_fds=(info_w,), start_new_session=True)
+        finally:
+            os.close(info_w)
+        self._buf = bytearray()
+        self.broken = False
+        try:
+            info = self._read_info(info_r)
+            self.pid = int(info["child-pid"])
+            if self._frame(_START_TIMEOUT_S, 16) != b"R":
+                raise OSError("the sandbox server did not start")
+        except BaseException:
+            self.close(kill=True)
+            raise
+        finally:
+            os.close(info_r)
+
+    def _read_info(self, fd: int) -> dict:
+        data = b""
+        deadline = time.monotonic() + _START_TIMEOUT_S
+        while b"}" not in data:
+            ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+            chunk = os.read(fd, 4096) if ready else b""
+            if not chunk or len(data) > 4096:
+                raise OSError("bwrap did not start the sandbox (is it allowed to create "
+                              "user namespaces here?)")
+            data += chunk
+        return json.loads(data[:data.index(b"}") + 1])
+
+    def _frame(self, timeout: float | None, cap: int) -> bytes | None:
+        """The next frame of at most ``cap`` bytes, or None if none within ``timeout``;
+        ``EOFError`` if the server went, :class:`~roadbench.bench.wire.WireError` if a
+        frame breaks the cap (the server is then unusable)."""
+        fd = self.proc.stdout.fileno()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if len(self._buf) >= 8:
+                (n,) = struct.unpack(">Q", self._buf[:8])
+                if n > cap:
+                    self.broken = True
+                    raise wire.WireError("frame over its cap")
+                if len(self._buf) >= 8 + n:
+                    frame = bytes(self._buf[8:8 + n])
+                    del self._buf[:8 + n]
+                    return frame
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                return None
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                self.broken = True
+                raise EOFError("the sandbox server exited")
+            self._buf += chunk
+
+    def children_cpu(self) -> float:
+        """CPU seconds of the server's reaped children, by the kernel's account."""
+        with open(f"/proc/{self.pid}/stat", "rb") as fh:
+            fields = fh.read().rsplit(b")", 1)[1].split()
+        return (int(fields[13]) + int(fields[14])) / os.sysconf("SC_CLK_TCK")
+
+    def request(self, payload: bytes, cap: int, timeout: float | None,
+                stop: threading.Event | None) -> tuple[str, bytes, float, float]:
+        """Send one request; ``(outcome, answer, wall_s, cpu_s)``: outcome ``answer``,
+        ``none``, ``oversized``, ``timeout``, ``interrupted`` or ``sandbox``."""
+        cpu0 = self.children_cpu()
+        t0 = time.perf_counter()
+        try:
+            wire.write_frame(self.proc.stdin.fileno(), payload)
+        except OSError:
+            self.broken = True
+            return "sandbox", b"", 0.0, 0.0
+        outcome, answer, killed = "none", b"", False
+        try:
+            while True:
+                frame = self._frame(_POLL_S, cap + 16)
+                if frame is None:
+                    late = timeout is not None and time.perf_counter() - t0 > timeout
+                    halt = stop is not None and stop.is_set()
+                    if (late or halt) and not killed:
+                        outcome, killed = ("timeout" if late else "interrupted"), True
+                        kill_at = time.monotonic()
+                        wire.write_frame(self.proc.stdin.fileno(), b"K")
+                    if killed and time.monotonic() - kill_at > _KILL_WAIT_S:
+                        raise EOFError("the sandbox server did not end the estimate")
+                    continue
+                if frame[:1] == b"X":
+                    break
+                if not killed:
+                    outcome = {b"A": "answer", b"O": "oversized"}.get(frame[:1], "none")
+                    answer = frame[1:]
+        except (EOFError, OSError, wire.WireError):
+            self.close(kill=True)
+            return outcome if killed else "sandbox", b"", time.perf_counter() - t0, 0.0
+        wall = time.perf_counter() - t0
+        return outcome, answer, wall, self.children_cpu() - cpu0
+
+    def close(self, kill: bool = False) -> None:
+        self.broken = True
+        with contextlib.suppress(OSError, ValueError):
+            self.proc.stdin.close()
+        if kill:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+        try:
+            self.proc.wait(timeout=1.0 if kill else 10.0)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+        with contextlib.suppress(OSError, ValueError):
+            self.proc.stdout.close()
+
+
+@dataclass(frozen=True)
+class DiscoveredEstimator:
+    """An estimator as the sandboxed discovery reported it (validated plain values)."""
+
+    name: str
+    version: str
+    description: str
+    origin: str
+
+
+class Sandbox:
+    """The sandbox of one hidden run: per-thread servers, the kernel copy. Use through
+    :func:`sandboxing`."""
+
+    def __init__(self) -> None:
+        self.bwrap = require_bwrap()
+        self.kernels = _Kernels()
+        self._lock = threading.Lock()
+        self._servers: dict[int, _Server] = {}
+
+    def _server(self) -> _Server:
+        tid = threading.get_ident()
+        with self._lock:
+            srv = self._servers.get(tid)
+        if srv is None or srv.broken or srv.proc.poll() is not None:
+            if srv is not None:
+                srv.close(kill=True)
+            srv = _Server(lambda fd: _command(self.bwrap, self.kernels, fd))
+            with self._lock:
+                self._servers[tid] = srv
+        return srv
+
+    def discover(self) -> dict[str, DiscoveredEstimator]:
+        """Every registered estimator, listed by a sandboxed process that imported the
+        plugins (this one never does): validated names, versions, descriptions.
+        Raises :class:`~roadbench.bench.worker.SandboxError` if that fails."""
+        from roadbench.bench.worker import SandboxError
+
+        out, answer, _, _ = self._server().request(
+            wire.pack({"op": "discover", "answer_cap": _DISCOVERY_CAP}), _DISCOVERY_CAP,
+            120.0, None)
+        try:
+            if out != "answer":
+                raise wire.WireError(out)
+            header, arrays = wire.unpack(answer)
+            if header.get("status") != "ok" or arrays or not isinstance(
+                    header.get("estimators"), list):
+                raise wire.WireError("status")
+            found: dict[str, DiscoveredEstimator] = {}
+            for e in header["estimators"][:1000]:
+                name, version = e.get("name"), e.get("version")
+                if not (isinstance(name, str) and _NAME.match(name) and isinstance(
+                        version, str) and _VERSION.match(version)) or name in found:
+                    continue  # an unlistable name cannot be run
+                found[name] = DiscoveredEstimator(name, version,
+                                                  _printable(e.get("description"), 500),
+                                                  _printable(e.get("origin"), 200))
+        except (wire.WireError, AttributeError, TypeError):
+            raise SandboxError("the sandboxed plugin discovery failed") from None
+        return found
+
+    def estimate(self, task: Task, estimator: str, options: dict[str, Any] | None = None,
+                 timeout: float | None = None, memory_limit: int | None = None,
+                 stop: threading.Event | None = None,
+                 online_chunk: int | None = None) -> WorkerResult:
+        """Run ``estimator`` on ``task`` in a fresh cell of this thread's server: a
+        :class:`~roadbench.bench.worker.WorkerResult` whose times this process measured
+        and whose error is one of :data:`ERRORS`."""
+        from roadbench.bench.worker import WorkerResult
+
+        if stop is not None and stop.is_set():
+            return WorkerResult("interrupted", error="interrupted before it started")
+        n = task.n_samples
+        limits = {"memory_bytes": memory_limit, "tmpfs_bytes": _TMPFS_BYTES,
+                  "cpu_s": None if timeout is None else int(timeout) + 5}
+        payload = wire.encode_task(task, {
+            "op": "estimate", "estimator": estimator, "options": options or {},
+            "online_chunk": online_chunk, "limits": limits,
+            "answer_cap": wire.answer_cap(n)})
+        try:
+            srv = self._server()
+        except (OSError, EOFError, wire.WireError):
+            return WorkerResult("failed", error=ERRORS["sandbox"])
+        out, answer, wall, cpu = srv.request(payload, wire.answer_cap(n), timeout, stop)
+        if out == "interrupted":
+            return WorkerResult("interrupted", error="interrupted (SIGINT/SIGTERM)")
+        if out in ("timeout", "oversized", "sandbox"):
+            return WorkerResult("timeout" if out == "timeout" else "failed",
+                                error=ERRORS[out], wall_s=wall, cpu_s=cpu)
+        if out != "answer":
+            return WorkerResult("failed", error=ERRORS["crash"], wall_s=wall, cpu_s=cpu)
+        header: dict = {}
+        if len(answer) < 4096:  # an error report is a small header without arrays
+            with contextlib.suppress(wire.WireError):
+                header = wire.unpack(answer)[0]
+        if header.get("status") == "error":
+            cat = header.get("category")
+            return WorkerResult("failed", error=ERRORS.get(cat, ERRORS["exception"])
+                                if cat in ("exception", "memory", "exit", "setup")
+                                else ERRORS["exception"], wall_s=wall, cpu_s=cpu)
+        try:
+            profile, params, states = wire.decode_answer(answer, n, tuple(task.unknowns))
+        except wire.WireError:
+            return WorkerResult("failed", error=ERRORS["malformed"], wall_s=wall,
+                                cpu_s=cpu)
+        return WorkerResult("ok", estimate=Estimate(profile=profile, parameters=params,
+                                                    states=states),
+                            wall_s=wall, cpu_s=cpu)
+
+    def close(self) -> None:
+        with self._lock:
+            servers, self._servers = list(self._servers.values()), {}
+        for srv in servers:
+            srv.close()
+        self.kernels.close()
+
+
+def _printable(value: Any, cap: int) -> str:
+    text = value if isinstance(value, str) else ""
+    return "".join(c for c in text[:cap] if c.isprintable())
+
+
+@contextlib.contextmanager
+def sandboxing() -> Iterator[Sandbox]:
+    """A :class:`Sandbox` for the block; its servers and kernel copy end with it."""
+    box = Sandbox()
+    try:
+        yield box
+    finally:
+        box.close()
