@@ -348,25 +348,32 @@ def _cmd_run_online(args: argparse.Namespace, scenarios: list, secret) -> int:
     return 0
 
 
+def _load_secret(args: argparse.Namespace):
+    """The ``--secret-key`` (or ``$ROADBENCH_SECRET_KEY``) key, or None."""
+    key_file = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
+    if not key_file:
+        return None
+    from roadbench.scenarios.secret import SecretKey
+
+    return SecretKey.load(key_file)  # a bad key file: one line, exit 2
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from roadbench.bench.plugins import UnknownEstimatorError, get_estimator
 
     scenarios = _scenarios_from(args)
     if not args.estimator:
         raise UsageError("give at least one --estimator NAME (see roadbench list)")
-    for name in args.estimator:
-        try:
-            get_estimator(name)
-        except UnknownEstimatorError as exc:
-            raise UsageError(str(exc)) from None
+    secret = _load_secret(args)
+    if secret is None:  # a hidden run never imports a plugin here: the sandbox lists them
+        for name in args.estimator:
+            try:
+                get_estimator(name)
+            except UnknownEstimatorError as exc:
+                raise UsageError(str(exc)) from None
     if args.executor == "process" and args.scheduler:
         raise UsageError("--scheduler goes with --executor dask")
-    secret = None
-    key_file = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
-    if key_file:
-        from roadbench.scenarios.secret import SecretKey
-
-        secret = SecretKey.load(key_file)  # a bad key file: one line, exit 2
+    if secret is not None:
         print(f"hidden run: key fingerprint {secret.fingerprint}", file=sys.stderr)
     if args.online:
         return _cmd_run_online(args, scenarios, secret)
@@ -400,7 +407,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{out}: {summary.written} row(s) written, {summary.skipped} already done, "
         f"{summary.failed} failed, in {summary.elapsed_s:.1f} s"
     )
-    print(_run_summary(out))
+    print(_run_summary(out, secret))
     return 0
 
 
@@ -412,12 +419,12 @@ def _cmd_keygen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_summary(out: Path) -> str:
+def _run_summary(out: Path, secret=None) -> str:
     """The leaderboard table of a run directory, and its failures table if any row failed;
     only the failures when nothing succeeded."""
     from roadbench.bench.leaderboard import load_results, render
 
-    df = load_results(out)
+    df = load_results(out, secret)
     sections = render(df, "md").split("\n## ")
     failures = [sec for sec in sections[1:] if sec.startswith("Failures")]
     if not (df["status"] == "ok").any():
@@ -430,7 +437,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
     from roadbench.bench.leaderboard import load_results, publish, render
 
-    df = load_results(args.dir)
+    df = load_results(args.dir, _load_secret(args))
     run_dir = args.dir if Path(args.dir).is_dir() else None  # saved estimates, if any
     for extra in args.public or []:  # a hidden run's public counterpart, shown beside it
         public = load_results(extra)
@@ -602,6 +609,9 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("--out", metavar="F", help="write to a file instead of stdout")
     lb.add_argument("--publish", metavar="DIR",
                     help="write baseline.csv, LEADERBOARD.md, index.html and plots/ to DIR")
+    lb.add_argument("--secret-key", metavar="FILE", default=None,
+                    help="the key of a hidden run in DIR (default $ROADBENCH_SECRET_KEY): "
+                    "its rows are read only if they verify under it (docs/security.md)")
     lb.add_argument("--public", metavar="DIR", action="append",
                     help="with DIR a hidden run: a public run of the same suite, whose figures "
                     "the page shows beside the hidden ones (README 'Security model')")

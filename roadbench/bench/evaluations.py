@@ -99,15 +99,15 @@ def hidden_notes(hidden: pd.DataFrame, public: pd.DataFrame) -> list[str]:
     fp = fingerprints(hidden)[0]
     notes = [f"Hidden evaluation: every row below is from a secret-key run (key fingerprint "
              f"{fp}): its roads, worn vehicles, noise and priors were drawn from that "
-             "secret key, so no estimator could rebuild them; per-parameter errors, "
-             "IRI values and saved estimates of hidden rows are not published."]
+             "secret key, so no estimator could rebuild them; only aggregates over "
+             "scenarios are published (docs/security.md)."]
     if len(public):
         for r in side_by_side(hidden, public).itertuples():
             if r.scenarios:
-                notes.append(f"{r.estimator}: median nRMSE hidden {r.nrmse_median_hidden:.4g}"
-                             f", public {r.nrmse_median_public:.4g} on the same "
-                             f"{r.scenarios} scenario ids (ratio {r.hidden_over_public:.3f}, 95 % "
-                             f"interval {r.ratio_lo:.3f}-{r.ratio_hi:.3f})")
+                notes.append(f"{r.estimator}: median nRMSE hidden {r.nrmse_median_hidden:.3g}"
+                             f", public {r.nrmse_median_public:.3g} on the same "
+                             f"{r.scenarios} scenario ids (ratio {r.hidden_over_public:.3g}, 95 % "
+                             f"interval {r.ratio_lo:.3g}-{r.ratio_hi:.3g})")
     else:
         notes.append("No public rows were given to compare with.")
     return notes

@@ -58,16 +58,18 @@ _NUMERIC = {*_METRICS, "wall_s", "cpu_s", "rmse_front_m", "rmse_rear_m", "rmse_r
             "iri_true", "iri_est", "speed", "noise_pct"}
 
 
-def load_results(path: str | Path) -> pd.DataFrame:
+def load_results(path: str | Path, secret=None) -> pd.DataFrame:
     """Result rows of a run directory (its results.jsonl) or a CSV written by
-    ``roadbench leaderboard --format csv``; one row per key, DESIGN.md columns first."""
+    ``roadbench leaderboard --format csv``; one row per key, DESIGN.md columns first.
+    Hidden rows of a run directory are read only if they verify under ``secret``
+    (:class:`~roadbench.bench.store.UnverifiedRowsError` otherwise)."""
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{path}: no such run directory or results file")
     if path.is_dir():
         if not (path / RESULTS_FILE).exists():
             raise ValueError(f"{path} holds no {RESULTS_FILE}: not a roadbench run directory")
-        df = ResultsStore(path).frame()
+        df = ResultsStore(path, secret=secret).frame()
     elif path.suffix == ".csv":
         if not path.exists():
             raise ValueError(f"results file not found: {path}")
@@ -359,15 +361,16 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         online_section = render_online_track(full, "md")
         online_section = ("\n" + online_section) if online_section else ""
     public, hidden = split(df)
-    if len(hidden) and fmt == "csv":  # every row, the hidden ones redacted
-        return pd.concat([_with_board_columns(board(redact(hidden))),
-                          _with_board_columns(board(public))]).to_csv(index=False)
-    if len(hidden):  # the page of a hidden run, the public figures beside it
+    if len(hidden):  # a hidden run: aggregates only (roadbench.bench.season)
+        from roadbench.bench.season import season_csv, season_html, season_md
+
         b = board(redact(hidden))
-        b.notes = hidden_notes(hidden, public) + b.notes
-        run_dir = None  # saved estimates of hidden scenarios are never published
-    else:
-        b = board(df)
+        notes = hidden_notes(hidden, public) + b.notes
+        if fmt == "csv":
+            return season_csv(b.summary, b.df)
+        return (season_md if fmt == "md" else season_html)(b.df, b.summary, notes) + (
+            online_section if fmt == "md" else "")
+    b = board(df)
     if fmt == "csv":
         return _with_board_columns(b).to_csv(index=False)
     if fmt == "md":
@@ -410,15 +413,18 @@ def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None 
         p = directory / name
         p.write_text(render(df, fmt, run_dir=run_dir, paper=paper))
         out.append(p)
-    csvs = [("baseline.csv", public), ("hidden.csv", hidden)] if len(hidden) else [
-        ("baseline.csv", df)]
-    for name, rows in csvs:
-        if len(rows):
-            p = directory / name
-            p.write_text(render(rows, "csv"))
-            out.append(p)
-    b = board(redact(hidden)) if len(hidden) else board(df)
+    rows = public if len(hidden) else df
+    if len(rows):
+        p = directory / "baseline.csv"
+        p.write_text(render(rows, "csv"))
+        out.append(p)
     p = directory / "summary.csv"
+    if len(hidden):  # aggregates only; a per-row hidden.csv of an older release goes
+        p.write_text(render(hidden, "csv"))
+        (directory / "hidden.csv").unlink(missing_ok=True)
+        out.append(p)
+        return out  # no figures: their points are per-scenario values
+    b = board(df)
     b.summary.to_csv(p, index=False)
     out.append(p)
     for fig in _figures(b):

@@ -24,6 +24,7 @@ import concurrent.futures as cf
 import contextlib
 import json
 import os
+import secrets
 import signal
 import sys
 import tempfile
@@ -43,12 +44,7 @@ from roadbench.bench.forkserver import make_undumpable, serving
 from roadbench.bench.plugins import get_estimator
 from roadbench.bench.scoring import score
 from roadbench.bench.store import ResultsStore, canonical_options, fingerprint, row_key
-from roadbench.bench.worker import (
-    DEFAULT_MEMORY_LIMIT,
-    WorkerResult,
-    check_sandbox,
-    run_isolated,
-)
+from roadbench.bench.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.secret import SecretKey
@@ -186,7 +182,10 @@ def _finish(row: dict[str, Any], task: Task, truth: Truth, res: WorkerResult,
         try:
             est = validate_estimate(res.estimate, task)
         except InvalidEstimate as exc:
-            row.update(status="invalid", error=f"invalid estimate: {exc}")
+            from roadbench.bench.sandbox import ERRORS
+
+            row.update(status="invalid", error=ERRORS["invalid"] if row.get(
+                "key_fingerprint") else f"invalid estimate: {exc}")
             return row
         row.update(score(task, truth, est))
         row["error"] = ""
@@ -300,20 +299,9 @@ def run(
     (:func:`check_world`). Returns a :class:`RunSummary`.
     """
     t_start = time.perf_counter()
-    if anchors:
-        from roadbench.bench.anchors import with_anchors
-
-        estimators = with_anchors(estimators)
     scenarios = [Scenario.coerce(s) for s in scenarios]
     key_fp, hidden = "", secret is not None
-    if hidden:
-        check_sandbox()  # before any work: a worker that cannot start is bad input
-        make_undumpable()
-        scenarios = [s.keyed(secret) for s in scenarios]
-        key_fp = secret.fingerprint
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        os.chmod(out_dir, 0o700)
-    infos = {name: get_estimator(name) for name in estimators}  # unknown names raise here
+    box = None
     jobs = jobs or os.cpu_count() or 1
     cache = cache if cache is not None else DriveCache()
     options = options or {}
@@ -323,9 +311,36 @@ def run(
     for s in scenarios:  # a vehicle file that does not load is bad input: raise now
         if s.vehicle not in vehicle_sha:
             vehicle_sha[s.vehicle] = fingerprint(s.nominal_vehicle().as_dict())
-    store = ResultsStore(out_dir)
-    check_world(store, scenarios)
-    done = store.completed()
+    store = ResultsStore(out_dir, secret=secret)
+    check_world(store, scenarios)  # before keyed: the ids and worlds are the public ones
+    done = store.completed()  # a store whose hidden rows do not verify raises here
+    if hidden:  # before any work: bwrap, the view, the executor (bad input: exit 2)
+        from roadbench.bench.sandbox import Sandbox, check_outside_view, require_bwrap
+
+        require_bwrap()
+        if not (isinstance(executor, str) and executor == "process"):
+            raise ValueError("a hidden run sandboxes its estimates locally: use the "
+                             "default --executor process")
+        check_outside_view({"the secret key file": secret.path, "the run directory": out_dir})
+        make_undumpable()
+        nonce = secrets.token_bytes(16)  # opaque task ids of this run only
+        scenarios = [s.keyed(secret, nonce) for s in scenarios]
+        key_fp = secret.fingerprint
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        os.chmod(out_dir, 0o700)
+        box = Sandbox()
+        try:
+            infos = _discovered(box, estimators, anchors)
+        except BaseException:
+            box.close()
+            raise
+        estimators = list(infos)
+    else:
+        if anchors:
+            from roadbench.bench.anchors import with_anchors
+
+            estimators = with_anchors(estimators)
+        infos = {name: get_estimator(name) for name in estimators}  # unknown names raise
     keep = Path(out_dir) if save_estimates else None
 
     def base_row(s: Scenario, name: str, version: str) -> dict[str, Any]:
@@ -369,7 +384,9 @@ def run(
         pool, client = executor, None
     local = isinstance(executor, str) and executor == "process"
     servers = contextlib.ExitStack()
-    if local:  # estimates forked from pre-imported per-thread servers (bench.forkserver)
+    if box is not None:
+        servers.callback(box.close)
+    elif local:  # estimates forked from pre-imported per-thread servers (bench.forkserver)
         servers.enter_context(serving())
     futures: dict[cf.Future, tuple[dict[str, Any], Task, Truth]] = {}
     try:
@@ -396,8 +413,12 @@ def run(
                     record(_finish(row, task, truth, res))
                     continue
                 args = (task, name, options.get(name, {}), timeout, memory_limit)
-                fut = pool.submit(run_isolated, *args, stop=stop, sandbox=hidden) if local \
-                    else pool.submit(run_isolated, *args, sandbox=hidden)
+                if box is not None:
+                    fut = pool.submit(box.estimate, *args, stop=stop)
+                elif local:
+                    fut = pool.submit(run_isolated, *args, stop=stop)
+                else:
+                    fut = pool.submit(run_isolated, *args)
                 futures[fut] = (row, task, truth)
             while len(futures) >= 4 * jobs:  # bound the tasks held in memory
                 _drain(futures, record, block=True, keep=keep)
@@ -425,6 +446,24 @@ def run(
         servers.close()
     return RunSummary(Path(out_dir), written, skipped, failed, time.perf_counter() - t_start,
                       store.frame())
+
+
+def _discovered(box: Any, names: Sequence[str], anchors: bool) -> dict[str, Any]:
+    """The estimators ``names`` (and the lower anchor when ``anchors`` and it is
+    registered) as the sandboxed discovery lists them; ``UnknownEstimatorError`` for a
+    name it does not list (this process imports no plugin)."""
+    from roadbench.bench.anchors import LOWER
+    from roadbench.bench.plugins import UnknownEstimatorError
+
+    found = box.discover()
+    names = list(names)
+    if anchors and LOWER not in names and LOWER in found:
+        names.append(LOWER)
+    for n in names:
+        if n not in found:
+            raise UnknownEstimatorError(f"unknown estimator {n!r}; the sandboxed discovery "
+                                        f"lists: {', '.join(sorted(found)) or 'none'}")
+    return {n: found[n] for n in names}
 
 
 def _drain(futures: dict, record: Callable, block: bool, keep: Path | None = None) -> None:

@@ -6,6 +6,12 @@ run loses at most the tasks in flight. On reading, a torn last line (a run kille
 writing it) is reported and cut off; any other unreadable or mismatching line is a
 :class:`CorruptResultsError` — never silently read.
 
+Rows of a hidden run (a ``key_fingerprint``) also carry ``hmac``, HMAC-SHA256 of the row
+under a key derived from the secret (:meth:`SecretKey.store_key
+<roadbench.scenarios.secret.SecretKey.store_key>`): they are read only with that key, and
+a row that does not verify is a :class:`UnverifiedRowsError` (the checksum alone is
+public, so anyone could recompute it).
+
 A row's key is a hash of everything that determines it, by content (:func:`key_fields`):
 scenario id, estimator name, version and options, roadbench version, the nominal
 vehicle's parameters (not its file's name) and any non-default scenario configuration.
@@ -18,6 +24,7 @@ never reused as results. Rows written before the key was by content (no
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import math
 import os
@@ -27,7 +34,7 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["ResultsStore", "CorruptResultsError", "row_key", "key_fields", "RESULTS_FILE",
+__all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key", "key_fields", "RESULTS_FILE",
            "fingerprint", "canonical_options"]
 
 RESULTS_FILE = "results.jsonl"
@@ -35,6 +42,16 @@ RESULTS_FILE = "results.jsonl"
 
 class CorruptResultsError(ValueError):
     """A results file line is damaged (not a torn last line)."""
+
+
+class UnverifiedRowsError(CorruptResultsError):
+    """Hidden rows whose HMAC does not verify under the given key, or no key to verify
+    them with (one-line message)."""
+
+
+def _is_hidden(row: dict[str, Any]) -> bool:
+    fp = row.get("key_fingerprint")
+    return isinstance(fp, str) and fp != ""
 
 
 def fingerprint(values: Any) -> str:
@@ -128,10 +145,31 @@ def _canonical(row: Any) -> str:
 class ResultsStore:
     """The rows of one run directory (``DIR/results.jsonl``)."""
 
-    def __init__(self, directory: str | Path):
+    def __init__(self, directory: str | Path, secret: Any = None):
         self.directory = Path(directory)
         self.path = self.directory / RESULTS_FILE
         self.repaired: str | None = None
+        #: a :class:`~roadbench.scenarios.secret.SecretKey`: hidden rows are written with,
+        #: and read only if they verify under, an HMAC of a key derived from it
+        self.secret = secret
+
+    def _mac(self, text: str) -> str:
+        return hmac.new(self.secret.store_key(), text.encode(), hashlib.sha256).hexdigest()
+
+    def _verify(self, rec: dict, row: dict, line: int) -> None:
+        """:class:`UnverifiedRowsError` unless hidden ``row`` is authenticated by this
+        store's key."""
+        where = f"{self.path} line {line}"
+        if self.secret is None:
+            raise UnverifiedRowsError(f"{where} is a hidden row: give the run's --secret-key "
+                                      "to verify the store")
+        if row["key_fingerprint"] != self.secret.fingerprint:
+            raise UnverifiedRowsError(f"{where} is a hidden row of key {row['key_fingerprint']}"
+                                      f", not of the given key {self.secret.fingerprint}")
+        mac = rec.get("hmac")
+        if not isinstance(mac, str) or not hmac.compare_digest(mac, self._mac(_canonical(row))):
+            raise UnverifiedRowsError(f"{where}: the hidden row's HMAC does not verify (a "
+                                      "forged or altered row); the store is refused")
 
     def read(self) -> list[dict[str, Any]]:
         """All rows in file order. Cuts off a torn last line (reported in ``repaired`` and
@@ -161,6 +199,8 @@ class ResultsStore:
                     f"{self.path} line {i + 1} is corrupted (bad JSON or checksum); "
                     "move the file away or delete that line to continue"
                 )
+            if _is_hidden(row):
+                self._verify(rec, row, i + 1)
             rows.append(row)
             good_bytes += len(raw) + 1
         return rows
@@ -178,6 +218,10 @@ class ResultsStore:
         text = _canonical(row)
         rec = {"key": row_key(row), "row": row,
                "sha256": hashlib.sha256(text.encode()).hexdigest()}
+        if _is_hidden(row):
+            if self.secret is None or row["key_fingerprint"] != self.secret.fingerprint:
+                raise UnverifiedRowsError("a hidden row is written only with its key")
+            rec["hmac"] = self._mac(text)
         line = json.dumps(rec, sort_keys=True, separators=(",", ":")) + "\n"
         with open(self.path, "a", encoding="utf-8") as fh:
             fh.write(line)

@@ -293,11 +293,12 @@ class Scenario:
         """True for a secret-keyed scenario (:meth:`keyed`)."""
         return self.entropy is not None
 
-    def keyed(self, key: SecretKey) -> Scenario:
+    def keyed(self, key: SecretKey, nonce: bytes = b"") -> Scenario:
         """The same scenario in the hidden world of ``key``: every random stream from
-        ``key.scenario_entropy(self.id)``, the task named ``key.task_id(self.id)``."""
+        ``key.scenario_entropy(self.id)``, the task named ``key.task_id(self.id, nonce)``
+        (the run's nonce changes the name only, never the drive)."""
         return dataclasses.replace(self, entropy=key.scenario_entropy(self.id),
-                                   task_name=key.task_id(self.id))
+                                   task_name=key.task_id(self.id, nonce))
 
     def wear_factors(self) -> dict[str, float]:
         """True / nominal for every parameter: U(0.8, 1.2) for unknowns, exactly 1 otherwise.

@@ -29,6 +29,7 @@ ENV_VAR = "ROADBENCH_SECRET_KEY"
 _SCENARIO_TAG = b"roadbench/scenario/v1:"
 _TASK_TAG = b"roadbench/task/v1:"
 _FINGERPRINT_TAG = b"roadbench/fingerprint/v1:"
+_STORE_TAG = b"roadbench/store/v1"
 
 
 class SecretKeyError(ValueError):
@@ -88,10 +89,16 @@ class SecretKey:
         digest = hmac.new(self._key, _SCENARIO_TAG + public_id.encode(), hashlib.sha256)
         return int.from_bytes(digest.digest(), "big")
 
-    def task_id(self, public_id: str) -> str:
-        """The opaque name an estimator sees for ``public_id`` in a hidden run."""
-        digest = hmac.new(self._key, _TASK_TAG + public_id.encode(), hashlib.sha256)
-        return "hidden-" + digest.hexdigest()[:16]
+    def task_id(self, public_id: str, nonce: bytes = b"") -> str:
+        """The opaque name an estimator sees for ``public_id`` in a hidden run whose run
+        nonce is ``nonce`` (a fresh one per run: no name carries over between runs)."""
+        msg = _TASK_TAG + (nonce.hex().encode() + b":" if nonce else b"") + public_id.encode()
+        return "hidden-" + hmac.new(self._key, msg, hashlib.sha256).hexdigest()[:16]
+
+    def store_key(self) -> bytes:
+        """The key that authenticates a hidden results store's rows (HMAC-SHA256), derived
+        from the secret; never the secret itself."""
+        return hmac.new(self._key, _STORE_TAG, hashlib.sha256).digest()
 
     def __repr__(self) -> str:
         return f"SecretKey(fingerprint={self.fingerprint})"
