@@ -42,6 +42,7 @@ MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REC, MS_PRIVATE = 2, 4, 8, 1 << 14, 1 << 18
 #: Fixed categories a cell may report for a failed estimate (never free text).
 CATEGORIES = ("exception", "memory", "exit", "setup")
 _REQUEST_CAP = 1 << 31
+_DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.sandbox.DEBUG
 _libc = ctypes.CDLL(None, use_errno=True)
 
 
@@ -162,7 +163,7 @@ def _run_estimate(request: dict, arrays: dict, answer_fd: int) -> None:
     try:
         _confine(request.get("limits", {}))
         null = os.open(os.devnull, os.O_RDWR)
-        for fd in (0, 1, 2):
+        for fd in (0, 1) if os.environ.get(_DEBUG) else (0, 1, 2):
             os.dup2(null, fd)
         os.closerange(3, answer_fd)
         os.closerange(answer_fd + 1, 1 << 16)
@@ -173,9 +174,10 @@ def _run_estimate(request: dict, arrays: dict, answer_fd: int) -> None:
     except SystemExit:
         payload = wire.pack({"status": "error", "category": "exit"})
     except BaseException:  # noqa: BLE001 - a category, never the text
-        if os.environ.get("RB_DEBUG"):
+        if os.environ.get(_DEBUG):
             import traceback
-            os.write(int(os.environ["RB_DEBUG"]), traceback.format_exc().encode())
+
+            traceback.print_exc()
         payload = wire.pack({"status": "error", "category": category})
     with contextlib.suppress(OSError):
         data = memoryview(payload)  # raw: the cell's first process reads to the end
@@ -217,16 +219,14 @@ def _run_cell(request: dict, arrays: dict, proto_out: int, ctl_w: int, cap: int)
                 os.kill(pid, signal.SIGKILL)
                 data = bytearray()
                 break
-        _st = os.waitpid(pid, 0)
-        if os.environ.get("RB_DEBUG"):
-            os.write(2, f"G status {_st} {len(data)}\n".encode())
+        os.waitpid(pid, 0)
         if kind != b"O" and data:
             kind = b"A"
         wire.write_frame(proto_out, kind + bytes(data))
         code = 0
     except BaseException as exc:
-        if os.environ.get("RB_DEBUG"):
-            os.write(2, f"cell {exc!r}\n".encode())
+        if os.environ.get(_DEBUG):
+            os.write(2, f"cell: {exc!r}\n".encode())
     finally:
         os._exit(code)
 
@@ -235,8 +235,6 @@ def _serve() -> None:
     from roadbench.bench.forkserver import make_undumpable
 
     proto_in, proto_out = os.dup(0), os.dup(1)
-    if os.environ.get("RB_DEBUG"):
-        os.environ["RB_DEBUG"] = str(os.dup(2))
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 0)
     os.dup2(null, 1)

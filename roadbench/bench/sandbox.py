@@ -6,10 +6,12 @@ one server under ``bwrap`` (:mod:`roadbench.bench.cell`): new user, pid, network
 UTS and cgroup namespaces, ``--die-with-parent``, a read-only view of only the system
 directories, the Python installation, the import roots of roadbench and of the plugins
 and a verified read-only copy of roadbench's compiled kernels; a private size-capped
-tmpfs as ``/tmp`` (and ``HOME``). When the trusted side is root, bwrap itself runs as
-the unprivileged ``ROADBENCH_WORKER_USER`` (default ``nobody``), so the sandbox is not
-the owner of root's files either. Each estimate is a further cell inside it, in new
-namespaces of its own (:mod:`roadbench.bench.cell`).
+tmpfs as ``/tmp`` (and ``HOME``). When the trusted side is root, bwrap builds the view
+as root (so an interpreter under ``/root`` can be shown) and the server inside it then
+runs, through ``setpriv``, as the unprivileged ``ROADBENCH_WORKER_USER`` (default
+``nobody``) with no capability left, so the sandbox is not the owner of root's files
+either; otherwise bwrap makes a user namespace of its own. Each estimate is a further
+cell inside it, in new namespaces of its own (:mod:`roadbench.bench.cell`).
 
 The task goes in over the server's stdin and the answer comes back over its stdout, both
 pipes this process owns, as length-prefixed frames it reads with a cap computed from
@@ -68,6 +70,9 @@ ERRORS = {
     "invalid": "invalid: the estimate breaks the contract (shape, finiteness, parameters)",
     "sandbox": "failed: the sandbox server failed",
 }
+#: Set (to anything) to let the sandbox's stderr through to this terminal: the server's
+#: and the estimates' tracebacks, for debugging a plugin or the sandbox itself.
+DEBUG = "ROADBENCH_SANDBOX_DEBUG"
 #: Where the kernel cache copy appears in the sandbox.
 KERNEL_DIR = "/run/roadbench-kernels"
 _START_TIMEOUT_S = 180.0
@@ -179,11 +184,11 @@ class _Kernels:
 def _env(manifest: dict[str, str]) -> dict[str, str]:
     """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
     but the plugin selection, no key, no host paths but the import path."""
-    env = {**({"RB_DEBUG": "1"} if os.environ.get("RB_DEBUG") else {}), "PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
+    env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
            "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest)}
-    for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES"):
+    for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES", DEBUG):
         if k in os.environ:
             env[k] = os.environ[k]
     for k, v in os.environ.items():
@@ -199,9 +204,12 @@ def _env(manifest: dict[str, str]) -> dict[str, str]:
 
 
 def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
-    from roadbench.bench.worker import _sandbox_prefix
+    from roadbench.bench.worker import sandbox_user
 
-    cmd = [*_sandbox_prefix(True), bwrap, "--unshare-all", "--die-with-parent",
+    user = sandbox_user()  # root: bwrap builds the view as root, then drops (below)
+    spaces = ["--unshare-user"] if user is None else []
+    cmd = [bwrap, *spaces, "--unshare-pid", "--unshare-net", "--unshare-ipc",
+           "--unshare-uts", "--unshare-cgroup-try", "--die-with-parent",
            "--new-session", "--as-pid-1", "--clearenv", "--ro-bind", "/usr", "/usr"]
     for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
         if os.path.islink(d):
@@ -210,20 +218,42 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
             cmd += ["--ro-bind", d, d]
     for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
         cmd += ["--ro-bind-try", f, f]
-    cmd += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs",
-            "/tmp", "--size", str(16 << 20), "--tmpfs", "/dev/shm"]
-    for p in view():
-        cmd += ["--ro-bind", p, p]
+    cmd += ["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--size",
+            str(_TMPFS_BYTES), "--tmpfs", "/tmp", "--perms", "1777", "--size",
+            str(16 << 20), "--tmpfs", "/dev/shm"]
+    binds = view()
     exe = Path(sys.executable).absolute()
-    if not any(exe.is_relative_to(p) for p in view()):
-        cmd += ["--ro-bind", str(exe), str(exe)]
-    cmd += ["--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
+    if not any(exe.is_relative_to(p) for p in binds):
+        binds.append(str(exe))
+    made: set[str] = set()
+    for p in binds:  # traversable parents (bwrap makes them 0700 as root otherwise)
+        for parent in reversed(Path(p).parents[:-1]):
+            if str(parent) not in made and not str(parent).startswith(("/usr", "/tmp")):
+                made.add(str(parent))
+                cmd += ["--perms", "0755", "--dir", str(parent)]
+        cmd += ["--ro-bind", p, p]
+    cmd += ["--perms", "0755", "--dir", str(Path(KERNEL_DIR).parent),
+            "--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
             "--remount-ro", "/"]
     for k, v in _env(kernels.manifest).items():
         cmd += ["--setenv", k, v]
-    cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), str(exe), "-m",
-            "roadbench.bench.cell"]
+    cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), "--"]
+    if user is not None:  # the server as the unprivileged user, no capability at all
+        cmd += [_setpriv(), f"--reuid={user[0]}", f"--regid={user[1]}", "--clear-groups",
+                "--no-new-privs", "--inh-caps=-all", "--bounding-set=-all", "--"]
+    cmd += [str(exe), "-m", "roadbench.bench.cell"]
     return cmd
+
+
+def _setpriv() -> str:
+    """util-linux's ``setpriv`` as the sandbox sees it (``/usr`` is in its view)."""
+    from roadbench.bench.worker import SandboxError
+
+    for p in ("/usr/bin/setpriv", "/usr/sbin/setpriv"):
+        if os.path.exists(p):
+            return p
+    raise SandboxError("a hidden run as root drops the sandbox to an unprivileged user "
+                       "with util-linux's setpriv (/usr/bin/setpriv), which is not installed")
 
 
 class _Server:
@@ -234,7 +264,8 @@ class _Server:
         try:
             self.proc = subprocess.Popen(
                 command(info_w), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                stderr=None if os.environ.get("RB_DEBUG") else subprocess.DEVNULL, pass_fds=(info_w,), start_new_session=True)
+                stderr=None if os.environ.get(DEBUG) else subprocess.DEVNULL,
+                pass_fds=(info_w,), start_new_session=True)
         finally:
             os.close(info_w)
         self._buf = bytearray()

@@ -36,8 +36,8 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key", "key_fields", "RESULTS_FILE",
-           "fingerprint", "canonical_options"]
+__all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key",
+           "key_fields", "RESULTS_FILE", "fingerprint", "canonical_options"]
 
 RESULTS_FILE = "results.jsonl"
 
