@@ -292,11 +292,17 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenarios_from(args: argparse.Namespace) -> list:
-    from roadbench.bench.plugins import plugin_suites
+def _scenarios_from(args: argparse.Namespace, hidden: bool = False) -> list:
+    """The scenarios of ``--suite``/``--scenario``; ``hidden``: a hidden run, whose
+    process never imports a plugin, so only roadbench's own suites are known."""
     from roadbench.scenarios.scenario import Scenario
     from roadbench.scenarios.suites import SUITES, suite_ids
 
+    if hidden:
+        def plugin_suites() -> dict:
+            return {}
+    else:
+        from roadbench.bench.plugins import plugin_suites
     config = {"vehicle": args.vehicle} if getattr(args, "vehicle", None) else {}
     ids: list[str] = []
     for name in args.suite or []:
@@ -361,10 +367,10 @@ def _load_secret(args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     from roadbench.bench.plugins import UnknownEstimatorError, get_estimator
 
-    scenarios = _scenarios_from(args)
+    secret = _load_secret(args)
+    scenarios = _scenarios_from(args, hidden=secret is not None)
     if not args.estimator:
         raise UsageError("give at least one --estimator NAME (see roadbench list)")
-    secret = _load_secret(args)
     if secret is None:  # a hidden run never imports a plugin here: the sandbox lists them
         for name in args.estimator:
             try:
@@ -374,6 +380,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.executor == "process" and args.scheduler:
         raise UsageError("--scheduler goes with --executor dask")
     if secret is not None:
+        from roadbench.bench.sandbox import require_bwrap
+
+        require_bwrap()  # before any work: one line, exit 2, how to install it
         print(f"hidden run: key fingerprint {secret.fingerprint}", file=sys.stderr)
     if args.online:
         return _cmd_run_online(args, scenarios, secret)
@@ -395,6 +404,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             oracle=False if args.no_oracle else None,
             progress=not args.quiet, secret=secret,
         )
+    except UnknownEstimatorError as exc:  # a hidden run: named by the sandboxed discovery
+        raise UsageError(exc.args[0]) from None
     except RunInterrupted as exc:
         s = exc.summary
         print(f"roadbench run: interrupted: {s.written} finished row(s) kept in {out} "

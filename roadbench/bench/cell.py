@@ -39,10 +39,16 @@ from roadbench.bench import wire
 CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC = 0x00020000, 0x04000000, 0x08000000
 CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x10000000, 0x20000000, 0x40000000
 MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REC, MS_PRIVATE = 2, 4, 8, 1 << 14, 1 << 18
+# open_tree(2), move_mount(2): x86_64 and aarch64 share these numbers (asm-generic)
+_SYS_OPEN_TREE, _SYS_MOVE_MOUNT, _AT_FDCWD, _AT_RECURSIVE = 428, 429, -100, 0x8000
+_OPEN_TREE_CLONE, _OPEN_TREE_CLOEXEC, _MOVE_MOUNT_F_EMPTY_PATH = 1, 0o2000000, 4
 #: Fixed categories a cell may report for a failed estimate (never free text).
 CATEGORIES = ("exception", "memory", "exit", "setup")
 _REQUEST_CAP = 1 << 31
 _DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.sandbox.DEBUG
+#: The view's read-only directories under ``/tmp`` (JSON list), bound again over the
+#: cell's own ``/tmp`` (a plugin or an environment that lives under ``/tmp``).
+VIEW_ENV = "ROADBENCH_SANDBOX_VIEW"
 _libc = ctypes.CDLL(None, use_errno=True)
 
 
@@ -55,6 +61,15 @@ def _check(rc: int, what: str) -> None:
 def _mount(src: str, target: str, fstype: str, flags: int, data: str) -> None:
     _check(_libc.mount(src.encode(), target.encode(), fstype.encode(), flags,
                        data.encode() if data else None), f"mount {target}")
+
+
+def _open_tree(path: str) -> int:
+    """A detached recursive clone of the mounts at ``path`` (``open_tree(2)``), an fd."""
+    fd = _libc.syscall(_SYS_OPEN_TREE, _AT_FDCWD, path.encode(),
+                       _OPEN_TREE_CLONE | _OPEN_TREE_CLOEXEC | _AT_RECURSIVE)
+    if fd < 0:
+        _check(-1, f"open_tree {path}")
+    return fd
 
 
 def _drop_capabilities() -> None:
@@ -115,7 +130,14 @@ def _confine(limits: dict) -> None:
     _check(_libc.prctl(1, int(signal.SIGKILL), 0, 0, 0), "PR_SET_PDEATHSIG")
     _mount("none", "/", "", MS_REC | MS_PRIVATE, "")
     tmp = int(limits.get("tmpfs_bytes", 256 << 20))
+    keep = [(p, _open_tree(p)) for p in json.loads(os.environ.get(VIEW_ENV) or "[]")
+            if os.path.isdir(p)]
     _mount("tmpfs", "/tmp", "tmpfs", MS_NOSUID | MS_NODEV, f"size={tmp},mode=1777")
+    for p, fd in keep:  # the read-only view under /tmp, again (a clone keeps its flags)
+        os.makedirs(p, mode=0o755, exist_ok=True)
+        _check(_libc.syscall(_SYS_MOVE_MOUNT, fd, b"", _AT_FDCWD, p.encode(),
+                             _MOVE_MOUNT_F_EMPTY_PATH), f"move_mount {p}")
+        os.close(fd)
     _mount("tmpfs", "/dev/shm", "tmpfs", MS_NOSUID | MS_NODEV | MS_NOEXEC,
            f"size={16 << 20},mode=1777")
     try:
@@ -137,6 +159,10 @@ def _confine(limits: dict) -> None:
 def _estimate(request: dict, arrays: dict) -> bytes:
     """Run the request's estimator on its task: the answer payload (or a category)."""
     from roadbench.bench.estimator import Estimate
+
+    kind, name = request["source"]  # this plugin alone: no other plugin's code runs here
+    os.environ["ROADBENCH_PLUGINS"] = name if kind == "entry_point" else "none"
+    os.environ["ROADBENCH_PLUGIN_MODULES"] = name if kind == "module" else ""
     from roadbench.bench.plugins import estimators, get_estimator, load_errors
 
     if request["op"] == "discover":

@@ -53,7 +53,7 @@ if TYPE_CHECKING:
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
-           "DiscoveredEstimator", "check_outside_view"]
+           "DiscoveredEstimator", "check_outside_view", "plugin_sources"]
 
 INSTALL_HINT = ("a hidden run sandboxes every estimate with bubblewrap (bwrap), which is "
                 "not installed: apt-get install bubblewrap")
@@ -181,13 +181,17 @@ class _Kernels:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _env(manifest: dict[str, str]) -> dict[str, str]:
+def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, str]:
     """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
-    but the plugin selection, no key, no host paths but the import path."""
+    but the plugin selection, no key, no host paths but the import path and the view's
+    directories under ``/tmp`` (``binds``), which each cell binds again over its own
+    ``/tmp`` (:data:`roadbench.bench.cell.VIEW_ENV`)."""
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest)}
+           "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest),
+           "ROADBENCH_SANDBOX_VIEW": json.dumps(
+               [b for b in binds or [] if Path(b).is_relative_to("/tmp")])}
     for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES", DEBUG):
         if k in os.environ:
             env[k] = os.environ[k]
@@ -228,14 +232,15 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
     made: set[str] = set()
     for p in binds:  # traversable parents (bwrap makes them 0700 as root otherwise)
         for parent in reversed(Path(p).parents[:-1]):
-            if str(parent) not in made and not str(parent).startswith(("/usr", "/tmp")):
+            if str(parent) not in made and str(parent) != "/tmp" and not \
+                    str(parent).startswith("/usr/"):
                 made.add(str(parent))
                 cmd += ["--perms", "0755", "--dir", str(parent)]
         cmd += ["--ro-bind", p, p]
     cmd += ["--perms", "0755", "--dir", str(Path(KERNEL_DIR).parent),
             "--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
             "--remount-ro", "/"]
-    for k, v in _env(kernels.manifest).items():
+    for k, v in _env(kernels.manifest, binds).items():
         cmd += ["--setenv", k, v]
     cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), "--"]
     if user is not None:  # the server as the unprivileged user, no capability at all
@@ -380,12 +385,28 @@ class _Server:
 
 @dataclass(frozen=True)
 class DiscoveredEstimator:
-    """An estimator as the sandboxed discovery reported it (validated plain values)."""
+    """An estimator as the sandboxed discovery reported it (validated plain values);
+    ``source`` is the plugin it came from, ``(kind, name)`` with kind ``entry_point`` or
+    ``module``, as this process enumerated it (:func:`plugin_sources`), not as reported."""
 
     name: str
     version: str
     description: str
     origin: str
+    source: tuple[str, str] = ("", "")
+
+
+def plugin_sources() -> list[tuple[str, str]]:
+    """Every plugin a run may load, without importing one: the ``roadbench`` entry points
+    (names from distribution metadata, filtered by ``ROADBENCH_PLUGINS`` as at load) and
+    the ``ROADBENCH_PLUGIN_MODULES``, as ``(kind, name)``."""
+    wanted = os.environ.get("ROADBENCH_PLUGINS")
+    allow = None if wanted is None else {w.strip() for w in wanted.split(",") if w.strip()}
+    out = [("entry_point", ep.name) for ep in importlib.metadata.entry_points(group="roadbench")
+           if allow is None or ep.name in allow]
+    out += [("module", m.strip()) for m in os.environ.get("ROADBENCH_PLUGIN_MODULES", ""
+                                                          ).split(",") if m.strip()]
+    return list(dict.fromkeys(out))
 
 
 class Sandbox:
@@ -397,6 +418,7 @@ class Sandbox:
         self.kernels = _Kernels()
         self._lock = threading.Lock()
         self._servers: dict[int, _Server] = {}
+        self._sources: dict[str, tuple[str, str]] | None = None
 
     def _server(self) -> _Server:
         tid = threading.get_ident()
@@ -411,14 +433,37 @@ class Sandbox:
         return srv
 
     def discover(self) -> dict[str, DiscoveredEstimator]:
-        """Every registered estimator, listed by a sandboxed process that imported the
-        plugins (this one never does): validated names, versions, descriptions.
-        Raises :class:`~roadbench.bench.worker.SandboxError` if that fails."""
+        """Every registered estimator, listed plugin by plugin (:func:`plugin_sources`),
+        each in a sandboxed cell that imported that plugin alone (this process never
+        does): validated names, versions, descriptions. A plugin whose listing fails lists
+        nothing; a name two plugins claim raises
+        :class:`~roadbench.bench.worker.SandboxError`, as does a server that cannot start."""
         from roadbench.bench.worker import SandboxError
 
-        out, answer, _, _ = self._server().request(
-            wire.pack({"op": "discover", "answer_cap": _DISCOVERY_CAP}), _DISCOVERY_CAP,
-            120.0, None)
+        found: dict[str, DiscoveredEstimator] = {}
+        try:
+            srv = self._server()
+        except (OSError, EOFError, wire.WireError):
+            raise SandboxError("the sandbox server could not start") from None
+        for source in plugin_sources():
+            for e in self._list(srv, source):
+                if e.name in found:
+                    raise SandboxError(f"estimator name {e.name!r} is registered twice: by "
+                                       f"{found[e.name].source[1]} and by {source[1]}")
+                found[e.name] = e
+            if srv.broken:
+                srv = self._server()
+        self._sources = {n: e.source for n, e in found.items()}
+        return found
+
+    def _list(self, srv: _Server, source: tuple[str, str]) -> list[DiscoveredEstimator]:
+        """The estimators the plugin ``source`` registers, listed in a cell of ``srv``."""
+        out, answer, _, _ = srv.request(
+            wire.pack({"op": "discover", "source": list(source),
+                       "answer_cap": _DISCOVERY_CAP, "limits": {
+                           "tmpfs_bytes": 16 << 20, "cpu_s": 120, "memory_bytes": 4 << 30}}),
+            _DISCOVERY_CAP, 120.0, None)
+        listed: list[DiscoveredEstimator] = []
         try:
             if out != "answer":
                 raise wire.WireError(out)
@@ -426,18 +471,18 @@ class Sandbox:
             if header.get("status") != "ok" or arrays or not isinstance(
                     header.get("estimators"), list):
                 raise wire.WireError("status")
-            found: dict[str, DiscoveredEstimator] = {}
             for e in header["estimators"][:1000]:
                 name, version = e.get("name"), e.get("version")
                 if not (isinstance(name, str) and _NAME.match(name) and isinstance(
-                        version, str) and _VERSION.match(version)) or name in found:
+                        version, str) and _VERSION.match(version)) or any(
+                        d.name == name for d in listed):
                     continue  # an unlistable name cannot be run
-                found[name] = DiscoveredEstimator(name, version,
-                                                  _printable(e.get("description"), 500),
-                                                  _printable(e.get("origin"), 200))
+                listed.append(DiscoveredEstimator(
+                    name, version, _printable(e.get("description"), 500),
+                    _printable(e.get("origin"), 200), source))
         except (wire.WireError, AttributeError, TypeError):
-            raise SandboxError("the sandboxed plugin discovery failed") from None
-        return found
+            return []
+        return listed
 
     def estimate(self, task: Task, estimator: str, options: dict[str, Any] | None = None,
                  timeout: float | None = None, memory_limit: int | None = None,
@@ -453,8 +498,14 @@ class Sandbox:
         n = task.n_samples
         limits = {"memory_bytes": memory_limit, "tmpfs_bytes": _TMPFS_BYTES,
                   "cpu_s": None if timeout is None else int(timeout) + 5}
+        if self._sources is None:
+            self.discover()
+        source = self._sources.get(estimator)
+        if source is None:
+            return WorkerResult("failed", error=ERRORS["setup"])
         payload = wire.encode_task(task, {
-            "op": "estimate", "estimator": estimator, "options": options or {},
+            "op": "estimate", "estimator": estimator, "source": list(source),
+            "options": options or {},
             "online_chunk": online_chunk, "limits": limits,
             "answer_cap": wire.answer_cap(n)})
         try:
