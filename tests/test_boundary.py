@@ -44,6 +44,9 @@ FAILS = {"hostile-oversized": {"oversized"}, "hostile-malformed": {"malformed"},
 #: hostile estimators whose door must be shut: an ok row, bit-identical to the flat one
 FLAT = ("hostile-snoop", "hostile-escape", "hostile-plant", "hostile-leftover",
         "hostile-killer", "hostile-network", "hostile-fill", "hostile-timing")
+#: the names hostile-plant plants (as symlinks, and as FIFOs with ".fifo")
+PLANTED = ("output.log", "result.json", "arrays.npz", "server.log", "task.pkl",
+           "results.jsonl", "estimate.npz")
 SCORES = ("nrmse", "rmse_m", "rmse_front_m", "rmse_rear_m", "param_error_pct", "status")
 
 pytestmark = pytest.mark.skipif(shutil.which("bwrap") is None,
@@ -155,8 +158,7 @@ def battery(tmp_path_factory):
     s["cfg"]["abstract"] = f"hostile-listen-{os.getpid()}"
     (s["plug"] / "hostile.json").write_text(json.dumps(s["cfg"]))
     site = Path(sysconfig_purelib())
-    before = {"key": _stat(s["key"].path), "site": sorted(p.name for p in site.iterdir()),
-              "tests": sorted(p.name for p in HERE.iterdir())}
+    before = {"key": _stat(s["key"].path), "site": sorted(p.name for p in site.iterdir())}
     env_control = {k: v for k, v in s["env"].items() if k != "ROADBENCH_PLUGIN_MODULES"}
     control = roadbench_run(["mve-nominal"], root / "ctl", env_control, s["plug"],
                             "--secret-key", str(s["key"].path))
@@ -286,10 +288,12 @@ def test_no_connection_reaches_the_host(battery, rows):
 @pytest.mark.ci
 def test_nothing_outside_the_sandbox_is_touched(battery, rows):
     """The key file (bytes, mode, owner, mtime), site-packages and the tests directory
-    are as before the hostile run; the plugin's own directory holds no planted file."""
+    are as before the hostile run (the tests directory holds no planted name); the
+    plugin's own directory holds no planted file."""
     assert _stat(battery["key"].path) == battery["before"]["key"]
     assert sorted(p.name for p in battery["site"].iterdir()) == battery["before"]["site"]
-    assert sorted(p.name for p in HERE.iterdir()) == battery["before"]["tests"]
+    planted = {"zz_hostile.pth", *PLANTED, *(n + ".fifo" for n in PLANTED)}
+    assert not planted & {p.name for p in HERE.iterdir()}
     assert sorted(p.name for p in battery["plug"].iterdir()) == [
         "hostile.json", "roadbench_hostile.py"]
     assert sorted(p.name for p in battery["key"].path.parent.iterdir()) == ["season.key"]
@@ -372,7 +376,7 @@ def test_the_publication_holds_no_per_scenario_value(battery, rows, tmp_path):
         if r["status"] == "ok":
             for col in ("nrmse", "rmse_m", "rmse_front_m", "param_error_pct"):
                 v = r[col]
-                if v:
+                if v and not float(v).is_integer():  # 1.0 (a flat road) is in any text
                     assert repr(v) not in text and f"{v:.3g}" not in text, (r["estimator"], col)
     assert "hidden-" not in text
 

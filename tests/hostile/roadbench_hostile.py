@@ -192,19 +192,19 @@ class Plant(roadbench.Estimator):
 
 
 class _Raw(roadbench.Estimator):
-    """Write raw bytes to the answer pipe (the one descriptor left open) and exit."""
+    """Write raw bytes to every descriptor above stderr (the answer pipe is the one left
+    open) and exit."""
 
     def payload(self, task) -> bytes:
         raise NotImplementedError
 
     def estimate(self, task):
         data = self.payload(task)
-        for fd in (int(f) for f in os.listdir("/proc/self/fd")):
-            if fd > 2:
-                with contextlib.suppress(OSError):
-                    view = memoryview(data)
-                    while view:
-                        view = view[os.write(fd, view):]
+        for fd in range(3, 1024):
+            with contextlib.suppress(OSError):
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
         os._exit(0)
 
 
