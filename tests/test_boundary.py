@@ -448,15 +448,27 @@ def test_public_runs_and_the_conformance_kit_work_without_bwrap(tmp_path, exampl
     assert out.returncode == 0, out.stderr[-2000:]
 
 
+@pytest.fixture
+def nobody_home():
+    """A directory of ``nobody``'s own directly under /tmp (pytest's are under a 0700 root
+    directory, which ``nobody`` cannot traverse)."""
+    import tempfile
+
+    d = Path(tempfile.mkdtemp(prefix="roadbench-nonroot-"))
+    os.chmod(d, 0o755)
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
 @pytest.mark.ci
 @pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
                     reason="makes a non-root maintainer from root (unshare -m, setpriv)")
-def test_a_non_root_hidden_run_has_the_same_boundary(tmp_path):
+def test_a_non_root_hidden_run_has_the_same_boundary(nobody_home):
     """A maintainer who is not root (``nobody``, in a private mount namespace where the
     interpreter's directories are traversable): the hidden run works, bwrap making its
     own user namespace; the snoop finds neither key nor run directory, the plant writes
     nothing outside, mve-nominal's row is ok."""
-    os.chmod(tmp_path, 0o777)
+    tmp_path = nobody_home
     s = hostile_setup(tmp_path)
     for p in tmp_path.rglob("*"):
         os.chown(p, 65534, 65534)

@@ -12,10 +12,11 @@ The ``reference`` row of every scenario is the MVE with the true vehicle, comput
 the trusted parent: the floor an estimator could reach knowing the vehicle exactly.
 
 A hidden run (``secret=``, :class:`~roadbench.scenarios.secret.SecretKey`) draws every
-scenario from the key (:meth:`Scenario.keyed`), never caches its drives, makes the parent
-non-dumpable (its memory and environment unreadable through ``/proc``), keeps the run
-directory private, and runs every worker sandboxed (``run_isolated(sandbox=True)``); its
-rows carry the key's fingerprint, which is part of their key (README "Security model").
+scenario from the key and a nonce of the run (:meth:`Scenario.keyed`), never caches its
+drives, makes the parent non-dumpable (its memory and environment unreadable through
+``/proc``), keeps the run directory private, never imports a plugin, and runs every
+estimate in the bubblewrap sandbox (:mod:`roadbench.bench.sandbox`); its rows carry the
+key's fingerprint, which is part of their key, and an HMAC (docs/security.md).
 """
 
 from __future__ import annotations
