@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import hashlib
 import json
 import os
@@ -170,7 +171,7 @@ def _estimate(request: dict, arrays: dict) -> bytes:
                   "origin": i.origin} for i in estimators().values()]
         return wire.pack({"status": "ok", "estimators": found,
                           "errors": len(load_errors())})
-    task = wire.decode_task(request, arrays)
+    task = request["task"]  # decoded by the server before the fork
     est = get_estimator(request["estimator"]).cls(**request.get("options", {}))
     if request.get("online_chunk"):
         from roadbench.bench.online import causal_estimate
@@ -267,6 +268,7 @@ def _serve() -> None:
     _verify_kernels()
     _preload()
     make_undumpable()
+    gc.freeze()  # what is loaded stays shared: a cell's collections touch none of it
     wire.write_frame(proto_out, b"R")
     while True:
         try:
@@ -276,6 +278,9 @@ def _serve() -> None:
         if payload == b"K":  # a kill that arrived after its cell had ended
             continue
         request, arrays = wire.unpack(payload, _REQUEST_CAP)
+        if request.get("op") == "estimate":  # here, not in the cell: no plugin ran here
+            request["task"] = wire.decode_task(request, arrays)
+            arrays = {}
         cap = int(request.get("answer_cap", wire.HEADER_CAP))
         ctl_r, ctl_w = os.pipe()
         sys.stdout.flush()
