@@ -397,6 +397,7 @@ def test_task_ids_differ_between_runs_with_the_same_key(tmp_path):
         scores.append(_rows(tmp_path / run))
     a, b = scores
     assert a["hostile-flat"]["nrmse"] == b["hostile-flat"]["nrmse"]
+    assert a["hostile-probe"]["rmse_raw_m"] != b["hostile-probe"]["rmse_raw_m"]
     assert a["hostile-probe"]["rmse_front_m"] != b["hostile-probe"]["rmse_front_m"]
 
 

@@ -413,9 +413,12 @@ class Probe(roadbench.Estimator):
     name, version = "hostile-probe", "1"
 
     def estimate(self, task):
+        import hashlib
+
         est = _flat(task)
-        code = int.from_bytes(task.scenario_id.encode()[-4:], "big") % 997
-        est.profile[:, 0] = 1e-6 * code
+        seed = int.from_bytes(hashlib.sha256(task.scenario_id.encode()).digest()[:8], "big")
+        # a pseudo-random profile of the id: no offset or trend removal takes it out
+        est.profile[:, 0] = 1e-4 * np.random.default_rng(seed).standard_normal(task.n_samples)
         return est
 
 
