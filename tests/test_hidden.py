@@ -189,12 +189,15 @@ def test_cheats_win_public_runs_and_lose_hidden_ones(tmp_path, key):
 
 @pytest.mark.ci
 def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkeypatch):
-    """A rerun of a hidden run writes nothing; a public run in the same directory is not
-    taken for done by the hidden rows (nor the reverse): the fingerprint is in the key."""
+    """A rerun of a hidden run writes nothing; a public run, or a run with another key,
+    into a hidden run's directory is refused (its hidden rows cannot be verified without
+    their key); a hidden run in a public run's directory does not take the public rows
+    for done: the fingerprint is in the key."""
     reason = _sandbox_reason()
     if reason:
         pytest.skip(reason)
     from roadbench.bench.runner import run
+    from roadbench.bench.store import UnverifiedRowsError
     from roadbench.scenarios.cache import DriveCache
 
     out = tmp_path / "run"
@@ -203,16 +206,20 @@ def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkey
     assert (first.written, first.skipped, first.failed) == (2, 0, 0)
     again = run(["mve-nominal"], [SCN], out, secret=key, **common)
     assert (again.written, again.skipped) == (0, 2)
-    public = run(["mve-nominal"], [SCN], out, **common)
+    with pytest.raises(UnverifiedRowsError, match="secret-key"):
+        run(["mve-nominal"], [SCN], out, **common)
+    with pytest.raises(UnverifiedRowsError, match="not of the given key"):
+        run(["mve-nominal"], [SCN], out, secret=keygen(tmp_path / "k2"), **common)
+    assert out.stat().st_mode & 0o077 == 0  # the run directory is private
+    pub = tmp_path / "pub"
+    public = run(["mve-nominal"], [SCN], pub, **common)
     assert (public.written, public.skipped) == (2, 0)
-    other = run(["mve-nominal"], [SCN], out, secret=keygen(tmp_path / "k2"), **common)
-    assert (other.written, other.skipped) == (2, 0)
-    df = other.results  # the whole store after the four runs
-    assert sorted(df["key_fingerprint"].fillna("").unique()) == sorted(
-        ["", key.fingerprint, SecretKey.load(tmp_path / "k2").fingerprint])
+    mixed = run(["mve-nominal"], [SCN], pub, secret=key, **common)
+    assert (mixed.written, mixed.skipped) == (2, 0)
+    df = mixed.results
+    assert sorted(df["key_fingerprint"].fillna("").unique()) == ["", key.fingerprint]
     nominal = df[df["estimator"] == "mve-nominal"].set_index("key_fingerprint")["nrmse"]
     assert nominal[key.fingerprint] != nominal[""]  # a hidden row is another road's score
-    assert out.stat().st_mode & 0o077 == 0  # the run directory is private
 
 
 def test_no_worker_is_given_the_key_file_path(tmp_path, monkeypatch):
