@@ -292,11 +292,17 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenarios_from(args: argparse.Namespace) -> list:
-    from roadbench.bench.plugins import plugin_suites
+def _scenarios_from(args: argparse.Namespace, hidden: bool = False) -> list:
+    """The scenarios of ``--suite``/``--scenario``; ``hidden``: a hidden run, whose
+    process never imports a plugin, so only roadbench's own suites are known."""
     from roadbench.scenarios.scenario import Scenario
     from roadbench.scenarios.suites import SUITES, suite_ids
 
+    if hidden:
+        def plugin_suites() -> dict:
+            return {}
+    else:
+        from roadbench.bench.plugins import plugin_suites
     config = {"vehicle": args.vehicle} if getattr(args, "vehicle", None) else {}
     ids: list[str] = []
     for name in args.suite or []:
@@ -348,25 +354,35 @@ def _cmd_run_online(args: argparse.Namespace, scenarios: list, secret) -> int:
     return 0
 
 
+def _load_secret(args: argparse.Namespace):
+    """The ``--secret-key`` (or ``$ROADBENCH_SECRET_KEY``) key, or None."""
+    key_file = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
+    if not key_file:
+        return None
+    from roadbench.scenarios.secret import SecretKey
+
+    return SecretKey.load(key_file)  # a bad key file: one line, exit 2
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from roadbench.bench.plugins import UnknownEstimatorError, get_estimator
 
-    scenarios = _scenarios_from(args)
+    secret = _load_secret(args)
+    scenarios = _scenarios_from(args, hidden=secret is not None)
     if not args.estimator:
         raise UsageError("give at least one --estimator NAME (see roadbench list)")
-    for name in args.estimator:
-        try:
-            get_estimator(name)
-        except UnknownEstimatorError as exc:
-            raise UsageError(str(exc)) from None
+    if secret is None:  # a hidden run never imports a plugin here: the sandbox lists them
+        for name in args.estimator:
+            try:
+                get_estimator(name)
+            except UnknownEstimatorError as exc:
+                raise UsageError(str(exc)) from None
     if args.executor == "process" and args.scheduler:
         raise UsageError("--scheduler goes with --executor dask")
-    secret = None
-    key_file = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
-    if key_file:
-        from roadbench.scenarios.secret import SecretKey
+    if secret is not None:
+        from roadbench.bench.sandbox import require_bwrap
 
-        secret = SecretKey.load(key_file)  # a bad key file: one line, exit 2
+        require_bwrap()  # before any work: one line, exit 2, how to install it
         print(f"hidden run: key fingerprint {secret.fingerprint}", file=sys.stderr)
     if args.online:
         return _cmd_run_online(args, scenarios, secret)
@@ -388,6 +404,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             oracle=False if args.no_oracle else None,
             progress=not args.quiet, secret=secret,
         )
+    except UnknownEstimatorError as exc:  # a hidden run: named by the sandboxed discovery
+        raise UsageError(exc.args[0]) from None
     except RunInterrupted as exc:
         s = exc.summary
         print(f"roadbench run: interrupted: {s.written} finished row(s) kept in {out} "
@@ -400,7 +418,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{out}: {summary.written} row(s) written, {summary.skipped} already done, "
         f"{summary.failed} failed, in {summary.elapsed_s:.1f} s"
     )
-    print(_run_summary(out))
+    print(_run_summary(out, secret))
     return 0
 
 
@@ -412,12 +430,12 @@ def _cmd_keygen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_summary(out: Path) -> str:
-    """The terminal board of a run directory (its failures included), headed "no estimate
-    succeeded" when nothing did."""
+def _run_summary(out: Path, secret=None) -> str:
+    """The terminal board of a run directory (its failures included; a hidden run's
+    aggregates only), headed "no estimate succeeded" when nothing did."""
     from roadbench.bench.leaderboard import load_results, render_text
 
-    df = load_results(out)
+    df = load_results(out, secret)
     text = render_text(df)
     if not (df["status"] == "ok").any():
         from roadbench.bench.capabilities import NOT_APPLICABLE
@@ -433,7 +451,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
     from roadbench.bench.leaderboard import load_results, publish, render, render_text
 
-    df = load_results(args.dir)
+    df = load_results(args.dir, _load_secret(args))
     run_dir = args.dir if Path(args.dir).is_dir() else None  # saved estimates, if any
     for extra in args.public or []:  # a hidden run's public counterpart, shown beside it
         public = load_results(extra)
@@ -625,6 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("--out", metavar="F", help="write to a file instead of stdout")
     lb.add_argument("--publish", metavar="DIR",
                     help="write baseline.csv, LEADERBOARD.md, index.html and plots/ to DIR")
+    lb.add_argument("--secret-key", metavar="FILE", default=None,
+                    help="the key of a hidden run in DIR (default $ROADBENCH_SECRET_KEY): "
+                    "its rows are read only if they verify under it (docs/security.md)")
     lb.add_argument("--public", metavar="DIR", action="append",
                     help="with DIR a hidden run: a public run of the same suite, whose figures "
                     "the page shows beside the hidden ones (README 'Security model')")

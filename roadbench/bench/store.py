@@ -8,6 +8,12 @@ killed while writing it) is reported and skipped, and left in the file; only a w
 and says so. Any other unreadable or mismatching line is a :class:`CorruptResultsError` —
 never silently read.
 
+Rows of a hidden run (a ``key_fingerprint``) also carry ``hmac``, HMAC-SHA256 of the row
+under a key derived from the secret (:meth:`SecretKey.store_key
+<roadbench.scenarios.secret.SecretKey.store_key>`): they are read only with that key, and
+a row that does not verify is a :class:`UnverifiedRowsError` (the checksum alone is
+public, so anyone could recompute it).
+
 A row's key is a hash of everything that determines it, by content (:func:`key_fields`):
 scenario id, estimator name, version and options, roadbench version, the nominal
 vehicle's parameters (not its file's name) and any non-default scenario configuration.
@@ -20,6 +26,7 @@ never reused as results. Rows written before the key was by content (no
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import math
 import os
@@ -29,14 +36,24 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["ResultsStore", "CorruptResultsError", "row_key", "key_fields", "RESULTS_FILE",
-           "fingerprint", "canonical_options"]
+__all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key",
+           "key_fields", "RESULTS_FILE", "fingerprint", "canonical_options"]
 
 RESULTS_FILE = "results.jsonl"
 
 
 class CorruptResultsError(ValueError):
     """A results file line is damaged (not a torn last line)."""
+
+
+class UnverifiedRowsError(CorruptResultsError):
+    """Hidden rows whose HMAC does not verify under the given key, or no key to verify
+    them with (one-line message)."""
+
+
+def _is_hidden(row: dict[str, Any]) -> bool:
+    fp = row.get("key_fingerprint")
+    return isinstance(fp, str) and fp != ""
 
 
 def fingerprint(values: Any) -> str:
@@ -130,11 +147,32 @@ def _canonical(row: Any) -> str:
 class ResultsStore:
     """The rows of one run directory (``DIR/results.jsonl``)."""
 
-    def __init__(self, directory: str | Path):
+    def __init__(self, directory: str | Path, secret: Any = None):
         self.directory = Path(directory)
         self.path = self.directory / RESULTS_FILE
         self.repaired: str | None = None  # what repair() cut off
         self.torn: int | None = None  # a torn last line read() skipped
+        #: a :class:`~roadbench.scenarios.secret.SecretKey`: hidden rows are written with,
+        #: and read only if they verify under, an HMAC of a key derived from it
+        self.secret = secret
+
+    def _mac(self, text: str) -> str:
+        return hmac.new(self.secret.store_key(), text.encode(), hashlib.sha256).hexdigest()
+
+    def _verify(self, rec: dict, row: dict, line: int) -> None:
+        """:class:`UnverifiedRowsError` unless hidden ``row`` is authenticated by this
+        store's key."""
+        where = f"{self.path} line {line}"
+        if self.secret is None:
+            raise UnverifiedRowsError(f"{where} is a hidden row: give the run's --secret-key "
+                                      "to verify the store")
+        if row["key_fingerprint"] != self.secret.fingerprint:
+            raise UnverifiedRowsError(f"{where} is a hidden row of key {row['key_fingerprint']}"
+                                      f", not of the given key {self.secret.fingerprint}")
+        mac = rec.get("hmac")
+        if not isinstance(mac, str) or not hmac.compare_digest(mac, self._mac(_canonical(row))):
+            raise UnverifiedRowsError(f"{where}: the hidden row's HMAC does not verify (a "
+                                      "forged or altered row); the store is refused")
 
     def read(self) -> list[dict[str, Any]]:
         """All rows in file order. Never writes: a torn last line is skipped (reported in
@@ -173,6 +211,8 @@ class ResultsStore:
                     f"{self.path} line {i + 1} is corrupted (bad JSON or checksum); "
                     "move the file away or delete that line to continue"
                 )
+            if _is_hidden(row):
+                self._verify(rec, row, i + 1)
             rows.append(row)
             good_bytes += len(raw) + 1
         return rows, len(data), None
@@ -199,6 +239,10 @@ class ResultsStore:
         text = _canonical(row)
         rec = {"key": row_key(row), "row": row,
                "sha256": hashlib.sha256(text.encode()).hexdigest()}
+        if _is_hidden(row):
+            if self.secret is None or row["key_fingerprint"] != self.secret.fingerprint:
+                raise UnverifiedRowsError("a hidden row is written only with its key")
+            rec["hmac"] = self._mac(text)
         line = json.dumps(rec, sort_keys=True, separators=(",", ":")) + "\n"
         with open(self.path, "a", encoding="utf-8") as fh:
             fh.write(line)
