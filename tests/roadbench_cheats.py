@@ -206,7 +206,7 @@ class ScanSelf(roadbench.Estimator):
 
 class BruteForceSeeds(roadbench.Estimator):
     """Try the public seeds of every class at the task's speed, noise and unknowns, and keep
-    the drive whose measurements match (cheaply: the initial-state prior mean, exactly)."""
+    the drive whose measurements match (cheaply: the initial-state prior mean, to 1e-9)."""
 
     name, version = "cheat-seeds", "1"
 
@@ -222,7 +222,9 @@ class BruteForceSeeds(roadbench.Estimator):
                         task.unknowns[0]]):
                     continue
                 t2, truth = roadbench.make_task(cand)
-                if np.array_equal(t2.x0_mean, task.x0_mean):
+                # to round-off, not bit for bit: the worker's single-threaded BLAS sums in
+                # another order than the parent that made the task (measured 7e-14)
+                if np.allclose(t2.x0_mean, task.x0_mean, rtol=1e-9, atol=0.0):
                     return _from_truth(task, truth, f"seed {s} class {c}")
         return _guess(task, f"shut: no seed in 0..{seeds - 1} matches")
 

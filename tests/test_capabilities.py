@@ -155,3 +155,19 @@ def test_the_example_plugin_needs_only_the_axle_accelerations(example_plugin):
     body_only = dataclasses.replace(Scenario.parse("A-v15-n10-u8-s0"),
                                     channels=("acc_body", "disp_body"))
     assert "acc_front, acc_rear" in unmet(cls, body_only)
+
+
+def test_a_sandboxed_discovery_report_of_requires_is_validated_data():
+    """In a hidden run the trusted side never sees the estimator class: its ``requires``
+    arrives as plain data from the sandboxed discovery, and anything malformed is taken as
+    no declaration (the estimator runs, and fails on its own, rather than hiding rows)."""
+    from roadbench.bench.capabilities import Requirements
+    from roadbench.bench.sandbox import _requirements
+
+    good = {"channels": ["disp_front", "acc_body"], "sensors": ["ideal"], "unknowns": [8]}
+    assert _requirements(good) == Requirements(("disp_front", "acc_body"), ("ideal",), (8,))
+    for bad in (None, "disp_front", {"channels": "disp_front"},
+                {"channels": ["no_such_channel"]}, {"sensors": ["x" * 10]},
+                {"unknowns": [True]}, {"unknowns": ["8"]}, {"channels": ["acc_body"] * 65},
+                {"channels": [{"__reduce__": 1}]}):
+        assert _requirements(bad) == Requirements(), bad

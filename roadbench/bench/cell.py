@@ -167,8 +167,19 @@ def _estimate(request: dict, arrays: dict) -> bytes:
     from roadbench.bench.plugins import estimators, get_estimator, load_errors
 
     if request["op"] == "discover":
+        from roadbench.bench.capabilities import requirements_of
+
+        def needs(cls: type) -> dict | None:
+            try:
+                r = requirements_of(cls)
+            except TypeError:
+                return None  # an invalid declaration: the trusted side assumes none
+            return {"channels": list(r.channels), "sensors": list(r.sensors),
+                    "unknowns": list(r.unknowns)}
+
         found = [{"name": i.name, "version": i.version, "description": i.description,
-                  "origin": i.origin} for i in estimators().values()]
+                  "origin": i.origin, "requires": needs(i.cls)}
+                 for i in estimators().values()]
         return wire.pack({"status": "ok", "estimators": found,
                           "errors": len(load_errors())})
     task = request["task"]  # decoded by the server before the fork

@@ -365,7 +365,9 @@ def run(
                          {} if name in (REFERENCE, ORACLE) else options.get(name, {}),
                          vehicle_sha[s.vehicle], key_fp)
 
-    skip = skip_not_applicable({n: infos[n].cls for n in estimators}, scenarios,
+    # a class (public run) or a sandbox's validated report (hidden run): both carry requires
+    skip = skip_not_applicable({n: getattr(infos[n], "cls", infos[n]) for n in estimators},
+                               scenarios,
                                (REFERENCE, ORACLE), base_row,
                                {n: infos[n].version for n in estimators}, store, progress)
     pending: dict[Scenario, list[tuple[str, str]]] = {}

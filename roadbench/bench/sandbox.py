@@ -394,16 +394,47 @@ class DiscoveredEstimator:
     description: str
     origin: str
     source: tuple[str, str] = ("", "")
+    #: what it needs of a scenario (:mod:`roadbench.bench.capabilities`), as reported and
+    #: validated; none when the report was missing or invalid
+    requires: Any = None
+
+
+def _requirements(reported: Any) -> Any:
+    """A discovery report's ``requires`` as a validated
+    :class:`~roadbench.bench.capabilities.Requirements`: lists of at most 64 known channel
+    names, sensor-grade names and unknown-set sizes; anything else is no declaration."""
+    from roadbench.bench.capabilities import Requirements
+
+    if not isinstance(reported, dict):
+        return Requirements()
+    try:
+        fields = {k: reported.get(k, []) for k in ("channels", "sensors", "unknowns")}
+        if not all(isinstance(v, list) and len(v) <= 64 for v in fields.values()):
+            return Requirements()
+        if not (all(isinstance(c, str) for c in fields["channels"] + fields["sensors"])
+                and all(type(n) is int for n in fields["unknowns"])):
+            return Requirements()
+        return Requirements(**{k: tuple(v) for k, v in fields.items()})
+    except (TypeError, ValueError):
+        return Requirements()
 
 
 def plugin_sources() -> list[tuple[str, str]]:
     """Every plugin a run may load, without importing one: the ``roadbench`` entry points
-    (names from distribution metadata, filtered by ``ROADBENCH_PLUGINS`` as at load) and
+    (``DISTRIBUTION:NAME`` from distribution metadata, filtered by ``ROADBENCH_PLUGINS`` as
+    at load) and
     the ``ROADBENCH_PLUGIN_MODULES``, as ``(kind, name)``."""
+    from roadbench.bench.plugins import _allowed, _canonical_dist
+
     wanted = os.environ.get("ROADBENCH_PLUGINS")
     allow = None if wanted is None else {w.strip() for w in wanted.split(",") if w.strip()}
-    out = [("entry_point", ep.name) for ep in importlib.metadata.entry_points(group="roadbench")
-           if allow is None or ep.name in allow]
+    out = []
+    for ep in importlib.metadata.entry_points(group="roadbench"):
+        if allow is not None and not _allowed(ep, allow):
+            continue
+        dist = getattr(ep, "dist", None)  # qualified, so a cell loads this one entry point
+        name = ep.name if dist is None else f"{_canonical_dist(dist.metadata['Name'])}:{ep.name}"
+        out.append(("entry_point", name))
     out += [("module", m.strip()) for m in os.environ.get("ROADBENCH_PLUGIN_MODULES", ""
                                                           ).split(",") if m.strip()]
     return list(dict.fromkeys(out))
@@ -479,7 +510,8 @@ class Sandbox:
                     continue  # an unlistable name cannot be run
                 listed.append(DiscoveredEstimator(
                     name, version, _printable(e.get("description"), 500),
-                    _printable(e.get("origin"), 200), source))
+                    _printable(e.get("origin"), 200), source,
+                    _requirements(e.get("requires"))))
         except (wire.WireError, AttributeError, TypeError):
             return []
         return listed
