@@ -276,12 +276,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for name, (ids, desc, origin) in plugin_suites().items():
         print(f"  {name:<20} {len(ids()):>4} scenarios  {desc} ({origin})")
     from roadbench.physics.fleet import FLEET
+    from roadbench.physics.fleet_w3 import fleet_w3
     from roadbench.physics.grades import SENSOR_GRADES
 
     print("vehicles (world 2 ids name one):")
     for name, v in FLEET.items():
         print(f"  {name:<20} {v.kind}; {v.source}")
-    print("sensor grades (world 2 ids name one, optionally with a rate: mems250):")
+    print("vehicles (world 3 ids name one):")
+    for name, v in fleet_w3().items():
+        print(f"  {name:<20} {v.kind}; {v.source}")
+    print("sensor grades (world 2 and 3 ids name one, optionally with a rate: mems250):")
     for name, g in SENSOR_GRADES.items():
         print(f"  {name:<20} {g.rate_hz:>6g} Hz  {g.description}")
     errors = load_errors()

@@ -34,12 +34,26 @@ def noise_std(task: Task, channels: Sequence[str]) -> np.ndarray:
     The noise is ``p`` % of the clean RMS, and ``RMS_noisy² = RMS_clean² (1 + p²)``, so the
     clean RMS is estimated from the whole record without the truth. A floor of 1e-6 of
     the RMS keeps ``R`` invertible at 0 % noise. In world 2 the sensor grade's stated
-    white noise (``task.meta["sensor_noise_std"]``) is added in quadrature.
+    white noise (``task.meta["sensor_noise_std"]``) is added in quadrature. In world 3
+    (``task.meta["noise_reference"]``) ``p`` % is of the clean channel's detrended,
+    high-passed RMS (:func:`roadbench.physics.sensors.dynamic_rms`), estimated from the
+    record's the same way, the sensor's white noise (which the high-pass passes) taken out
+    first.
     """
     p = task.noise_pct / 100.0
-    rms = np.sqrt(np.mean(task.record[list(channels)].to_numpy() ** 2, axis=0))
-    std = np.maximum(p * rms / np.sqrt(1.0 + p**2), 1e-6 * rms)
     sensor = task.meta.get("sensor_noise_std")
+    reference = task.meta.get("noise_reference")
+    if reference:
+        from roadbench.physics.sensors import dynamic_rms
+
+        rms = dynamic_rms(task.record[list(channels)].to_numpy(), task.dt,
+                          reference["highpass_hz"])
+        white = np.array([sensor[c] for c in channels]) if sensor else np.zeros(len(channels))
+        clean = np.sqrt(np.maximum(rms**2 - white**2, 0.0) / (1.0 + p**2))
+        std = np.maximum(p * clean, 1e-6 * rms)
+    else:
+        rms = np.sqrt(np.mean(task.record[list(channels)].to_numpy() ** 2, axis=0))
+        std = np.maximum(p * rms / np.sqrt(1.0 + p**2), 1e-6 * rms)
     if sensor:  # world 2: the grade's stated white noise, in quadrature
         std = np.sqrt(std**2 + np.array([sensor[c] for c in channels]) ** 2)
     return std

@@ -1,9 +1,18 @@
-"""The fleet: named half-car parameter sets from published sources (world v2).
+"""World 2's fleet: named half-car parameter sets, kept exactly as they are for ``w2-`` ids.
 
-Each entry is a :class:`~roadbench.physics.vehicle.HalfCar` (SI units) with the source it
-was transcribed from. A half car carries half of a two-track vehicle: the body mass and
-pitch inertia are halved, one wheel, suspension and tyre per axle. ``paper`` is the
-paper's 17.7 t vehicle (``HalfCar.nominal()``), kept so that world v2 can drive it too.
+What is and is not verified. ``paper`` is the paper's 17.7 t vehicle
+(``HalfCar.nominal()``, checked against the paper in paper/NOTES.md). ``car``, ``suv`` and
+``truck`` were typed from memory, not copied from the works their ``source`` names, and
+none of those citations has been confirmed: a search of public material found that the
+``car`` citation is wrong (Sun, Gao & Kaynak 2011 is a quarter-car paper) and its numbers
+only in an uncited student repository; the ``suv`` numbers only in uncited scripts (one
+with 140.14 kg, not 140.4); the ``truck``'s body mass, pitch inertia and 5.5 m axle spacing
+nowhere. Their numbers are not changed (every ``w2-`` id keeps its meaning); do not cite
+them as the named papers'. World 3 (:mod:`roadbench.physics.fleet_w3`) has a fleet whose
+every number comes from a source a reader can open.
+
+Each entry is a :class:`~roadbench.physics.vehicle.HalfCar` (SI units); ``suv`` halves the
+body mass and pitch inertia of a full-vehicle set and keeps its per-axle values as given.
 """
 
 from __future__ import annotations
@@ -45,11 +54,11 @@ FLEET: dict[str, FleetVehicle] = {
         "Sun, Gao & Kaynak (2011), Finite frequency H-infinity control for vehicle active "
         "suspension systems, IEEE Trans. Control Systems Technology 19(2) 416-422, "
         "half-car parameter table (a half car as published: no halving) "
-        "[citation and numbers UNVERIFIED, see note]",
-        note="unverified: no public copy of the cited table and no public code "
-             "transcribing this set (690 kg, 1222 kg m^2, 40/45 kg, 18/22 kN/m, "
-             "200 kN/m, 1.3/1.5 m) was found in a check on branch fleet; the attribution to "
-             "Sun, Gao & Kaynak (2011) is from memory and may be wrong",
+        "[citation WRONG (a quarter-car paper), numbers UNVERIFIED, see note]",
+        note="unverified: typed from memory; the attribution to Sun, Gao & Kaynak (2011) is "
+             "wrong (that paper is about a quarter car); the set (690 kg, 1222 kg m^2, "
+             "40/45 kg, 18/22 kN/m, 200 kN/m, 1.3/1.5 m) appears in public material only in "
+             "an uncited student repository",
     ),
     "suv": FleetVehicle(
         "suv", "sport utility vehicle / heavy sedan, solid rear axle",

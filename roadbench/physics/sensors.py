@@ -11,7 +11,13 @@ import scipy.signal
 from roadbench.physics.drive import Drive
 from roadbench.physics.vehicle import CHANNELS
 
-__all__ = ["clean_channels", "measure", "add_noise"]
+__all__ = ["clean_channels", "measure", "add_noise", "dynamic_rms", "NOISE_HIGHPASS_HZ"]
+
+#: World 3's stated noise is p % of each channel's RMS after a linear detrend and this
+#: zero-phase high-pass (Hz): half the lowest body mode of the fleet (1.2 Hz), so that road
+#: waves the vehicle follows quasi-statically (at 10 m/s, those over 20 m) set no noise
+#: level (docs/world.md, "Noise").
+NOISE_HIGHPASS_HZ = 0.5
 
 
 def clean_channels(drive: Drive, channels: Sequence[str]) -> np.ndarray:
@@ -25,10 +31,24 @@ def clean_channels(drive: Drive, channels: Sequence[str]) -> np.ndarray:
     return np.column_stack(cols) if cols else np.empty((drive.n_samples, 0))
 
 
+def dynamic_rms(values: np.ndarray, dt: float, cutoff: float = NOISE_HIGHPASS_HZ) -> np.ndarray:
+    """RMS of each column of ``values`` (N, m) sampled every ``dt`` s after a linear
+    detrend and a zero-phase 2nd-order Butterworth high-pass at ``cutoff`` Hz (applied
+    forward and backward: 4th-order magnitude, no phase), in the columns' units."""
+    values = np.asarray(values, float)
+    if values.ndim == 1:
+        values = values[:, None]
+    flat = scipy.signal.detrend(values, axis=0, type="linear")
+    sos = scipy.signal.butter(2, cutoff, btype="highpass", fs=1.0 / dt, output="sos")
+    return np.sqrt(np.mean(scipy.signal.sosfiltfilt(sos, flat, axis=0) ** 2, axis=0))
+
+
 def add_noise(
-    clean: np.ndarray, noise_pct: float, rng: np.random.Generator
+    clean: np.ndarray, noise_pct: float, rng: np.random.Generator,
+    reference_rms: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Add white Gaussian noise of std ``noise_pct/100 × RMS`` of each clean channel.
+    """Add white Gaussian noise of std ``noise_pct/100 × RMS`` of each clean channel (or
+    of ``reference_rms``, per channel, if given: world 3's :func:`dynamic_rms`).
 
     Returns ``(noisy, std)`` with ``std`` the per-channel noise standard deviation (SI).
     The draws are independent per channel and come from ``rng`` only.
@@ -36,7 +56,8 @@ def add_noise(
     if not np.isfinite(noise_pct) or noise_pct < 0:
         raise ValueError(f"noise must be a percentage >= 0, got {noise_pct}")
     clean = np.asarray(clean, float)
-    std = noise_pct / 100.0 * np.sqrt(np.mean(clean**2, axis=0))
+    rms = np.sqrt(np.mean(clean**2, axis=0)) if reference_rms is None else reference_rms
+    std = noise_pct / 100.0 * np.asarray(rms, float)
     noise = rng.standard_normal(clean.shape) * std
     return clean + noise, std
 
@@ -94,12 +115,14 @@ def measure_sensor(
     noise_pct: float,
     noise_rng: np.random.Generator,
     bias_rng: np.random.Generator,
+    dynamic: bool = False,
 ) -> pd.DataFrame:
-    """Channels of ``drive`` as delivered by sensor ``grade`` (world v2), SI units.
+    """Channels of ``drive`` as delivered by sensor ``grade`` (worlds 2 and 3), SI units.
 
     The clean channels are low-pass filtered and decimated to the grade's rate
     (zero-phase FIR anti-aliasing, ``scipy.signal.decimate``), then get, in order: the
-    proportional white noise of ``noise_pct`` % (as the paper's, of the decimated RMS),
+    proportional white noise of ``noise_pct`` % (as the paper's, of the decimated RMS;
+    ``dynamic=True``, world 3: of the decimated channel's :func:`dynamic_rms`),
     the sensor's white noise (:meth:`SensorGrade.white_std`), a constant offset per
     channel (:meth:`SensorGrade.bias_std`, from ``bias_rng``), and rounding to the
     quantisation step. Returns a DataFrame with ``t`` (s) and the channels; ``attrs``
@@ -116,7 +139,8 @@ def measure_sensor(
     if q > 1:
         clean = scipy.signal.decimate(clean, q, ftype="fir", axis=0, zero_phase=True)
         t = t[::q][: clean.shape[0]]
-    noisy, pct_std = add_noise(clean, noise_pct, noise_rng)
+    ref = dynamic_rms(clean, drive.dt * q) if dynamic else None
+    noisy, pct_std = add_noise(clean, noise_pct, noise_rng, ref)
     white = np.array([grade.white_std(c) for c in channels])
     # rounding adds its own lsb²/12 on the quantised (non-derived) acceleration channels
     lsb = np.array([grade.acc_lsb if CHANNELS[c] in (("acc", 0), ("acc", 2), ("acc", 3))

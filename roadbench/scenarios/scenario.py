@@ -1,10 +1,11 @@
 """Scenarios: the precise, reproducible definition of one benchmark task.
 
 A scenario id reads ``{class}-v{speed m/s}-n{noise %}-u{unknowns}-s{seed}``, e.g.
-``A-v15-n10-u8-s0`` (the paper's world, forever), or, in world 2
+``A-v15-n10-u8-s0`` (the paper's world, forever), or, in worlds 2 and 3
 (:mod:`roadbench.scenarios.world`),
-``w2-{class}-v{speed}-n{noise}-u{unknowns}-{vehicle}-{sensor}-s{seed}``, e.g.
-``w2-B-v15-n5-u8-car-mems-s0``. Any such id is valid, not only suite members.
+``w{world}-{class}-v{speed}-n{noise}-u{unknowns}-{vehicle}-{sensor}-s{seed}``, e.g.
+``w2-B-v15-n5-u8-car-mems-s0``, ``w3-A-v10-n5-u8-escort-phone-s0``; each world names the
+vehicles of its own fleet. Any such id is valid, not only suite members.
 
 Everything random about a scenario comes from ``numpy.random.SeedSequence(seed)``,
 spawned into independent streams (in this order): the road profile, the vehicle's wear,
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from roadbench.physics.fleet import FLEET, fleet_vehicle
+from roadbench.physics.fleet_w3 import FLEET_W3_NAMES, fleet_w3_vehicle
 from roadbench.physics.grades import SensorGrade, sensor_grade
 from roadbench.physics.road import ISO8608_CLASSES
 from roadbench.physics.vehicle import CHANNELS, PARAMETER_NAMES, HalfCar
@@ -89,15 +91,17 @@ class Scenario:
     """One benchmark task. Frozen and hashable; ``Scenario.parse(s.id) == s`` for the
     default configuration fields.
 
-    The id fields: ``road_class`` (ISO 8608 A–H), ``speed`` (m/s), ``noise_pct`` (% of
-    each channel's RMS), ``n_unknowns`` (see :func:`unknown_set`), ``seed``. The rest are
-    configuration with the paper's values as defaults (not part of the id): ``vehicle``
-    (``"nominal"`` or a TOML path), ``length`` (m), the identification ``window`` of the
-    front wheel (m), ``dt`` (s), the measured ``channels``, the simulator's ``n_modes``
-    (None: converged default) and coupling ``tol``, and ``unknowns``: by default the
-    first ``n_unknowns`` of ``UNKNOWN_ORDER``; an explicit set of that size (e.g. the
-    other columns of the paper's Table 5) is configuration, not part of the id, so keep
-    such scenarios out of a run directory shared with the default ones.
+    The id fields: ``road_class`` (ISO 8608 A–H), ``speed`` (m/s), ``noise_pct`` (% of each
+    channel's RMS; world 3: of its detrended, high-passed RMS,
+    :func:`roadbench.physics.sensors.dynamic_rms`), ``n_unknowns`` (see
+    :func:`unknown_set`), ``seed``. The rest are configuration with the paper's values as
+    defaults (not part of the id): ``vehicle`` (``"nominal"`` or a TOML path), ``length``
+    (m), the identification ``window`` of the front wheel (m), ``dt`` (s), the measured
+    ``channels``, the simulator's ``n_modes`` (None: converged default) and coupling
+    ``tol``, and ``unknowns``: by default the first ``n_unknowns`` of ``UNKNOWN_ORDER``; an
+    explicit set of that size (e.g. the other columns of the paper's Table 5) is
+    configuration, not part of the id, so keep such scenarios out of a run directory shared
+    with the default ones.
     """
 
     road_class: str
@@ -117,7 +121,7 @@ class Scenario:
     entropy: int | None = field(default=None, repr=False)
     #: Hidden runs only: the opaque name of the task an estimator sees.
     task_name: str | None = field(default=None, repr=False)
-    #: World version (:mod:`roadbench.scenarios.world`): 1 the paper's, 2 the fleet's.
+    #: World version (:mod:`roadbench.scenarios.world`): 1 the paper's, 2 and 3 fleets'.
     world: int = 1
     #: Sensor grade (world 2; :data:`roadbench.physics.sensors.SENSOR_GRADES`).
     sensor: str = "ideal"
@@ -167,9 +171,10 @@ class Scenario:
         if self.world != 1:
             if self.vehicle == "nominal":
                 object.__setattr__(self, "vehicle", "paper")
-            if self.vehicle not in FLEET and not str(self.vehicle).endswith(".toml"):
-                raise ValueError(f"unknown vehicle {self.vehicle!r}; known: {', '.join(FLEET)} "
-                                 "(or a .toml file)")
+            fleet = self.fleet_names()
+            if self.vehicle not in fleet and not str(self.vehicle).endswith(".toml"):
+                raise ValueError(f"unknown vehicle {self.vehicle!r} in world {self.world}; "
+                                 f"known: {', '.join(fleet)} (or a .toml file)")
             grade = sensor_grade(self.sensor)  # unknown names, bad rates raise here
             grade.decimation(1.0 / self.dt)
             if chans == DEFAULT_CHANNELS:
@@ -192,13 +197,19 @@ class Scenario:
     @property
     def id(self) -> str:
         """The stable id ``{class}-v{speed}-n{noise}-u{unknowns}-s{seed}`` (world 1) or
-        ``w2-{class}-v{speed}-n{noise}-u{unknowns}-{vehicle}-{sensor}-s{seed}``."""
+        ``w{world}-{class}-v{speed}-n{noise}-u{unknowns}-{vehicle}-{sensor}-s{seed}``."""
         core = (f"{self.road_class}-v{_num(self.speed)}-n{_num(self.noise_pct)}"
                 f"-u{self.n_unknowns}")
         if self.world == 1:
             return f"{core}-s{self.seed}"
-        vehicle = self.vehicle if self.vehicle in FLEET else "custom"
+        vehicle = self.vehicle if self.vehicle in self.fleet_names() else "custom"
         return f"w{self.world}-{core}-{vehicle}-{self.sensor}-s{self.seed}"
+
+    def fleet_names(self) -> tuple[str, ...]:
+        """The vehicle names this scenario's world knows (world 1: none, ``nominal``)."""
+        if self.world == 1:
+            return ()
+        return FLEET_W3_NAMES if self.world >= 3 else tuple(FLEET)
 
     @property
     def grade(self) -> SensorGrade:
@@ -221,9 +232,9 @@ class Scenario:
             m = _ID_W.match(text)
             if not m:
                 raise ValueError(
-                    f"malformed scenario id {text!r}: expected w2-{{class A-H}}-v{{speed m/s}}-"
-                    "n{noise %}-u{unknowns}-{vehicle}-{sensor}-s{seed}, "
-                    "e.g. w2-B-v15-n5-u8-car-mems-s0"
+                    f"malformed scenario id {text!r}: expected w{{world}}-{{class A-H}}-"
+                    "v{speed m/s}-n{noise %}-u{unknowns}-{vehicle}-{sensor}-s{seed}, "
+                    "e.g. w2-B-v15-n5-u8-car-mems-s0 or w3-A-v10-n5-u8-escort-phone-s0"
                 )
             speed = float(m["v"])
             if speed <= 0:
@@ -257,8 +268,9 @@ class Scenario:
         """The vehicle the estimator is told about (nominal preset or the TOML file)."""
         if self.vehicle == "nominal":
             return HalfCar.nominal()
-        if self.vehicle in FLEET:
-            return fleet_vehicle(self.vehicle)
+        if self.vehicle in self.fleet_names():
+            return (fleet_w3_vehicle(self.vehicle) if self.world >= 3
+                    else fleet_vehicle(self.vehicle))
         return HalfCar.from_toml(self.vehicle)
 
     def streams(self) -> dict[str, np.random.Generator]:

@@ -1,6 +1,7 @@
-"""Scenario suites. World 2 (:mod:`roadbench.scenarios.world`): ``quick``, ``standard``.
-The paper's world: ``quick-v1``, ``standard-v1`` (the suites of the committed
-``leaderboard/`` and CI's baseline) and ``paper``."""
+"""Scenario suites. World 3 (:mod:`roadbench.scenarios.world`): ``quick-w3``,
+``standard-w3``. World 2: ``quick``, ``standard`` (the suites of the committed
+``leaderboard/`` and CI's baseline). The paper's world: ``quick-v1``, ``standard-v1``
+and ``paper``."""
 
 from __future__ import annotations
 
@@ -70,6 +71,43 @@ def _quick() -> list[str]:
     ]
 
 
+#: World-3 standard grid (docs/world.md): every vehicle of world 3's fleet and every
+#: sensor grade, ``phone`` included (accelerations only: the MVE-based built-ins fail on
+#: it, an accelerometer-only estimator is ranked there). Two seeds per condition: 320
+#: scenarios, each its own road; sized for about ten estimators within an hour on two
+#: cores (docs/world.md, "World 3").
+STANDARD_W3_AXES: dict[str, tuple] = {
+    "noise_pct": (0, 5),
+    "speed": (10, 25),
+    "road_class": ("A", "C"),
+    "vehicle": ("paper", "escort", "bmw320i", "vanagon", "vbitruck"),
+    "sensor": ("ideal", "lab", "mems", "phone"),
+    "seed": (0, 1),
+}
+
+
+def _standard_w3() -> list[str]:
+    ax = STANDARD_W3_AXES
+    return [
+        f"w3-{cls}-v{speed}-n{noise}-u8-{veh}-{sen}-s{seed}"
+        for noise, speed, cls, veh, sen, seed in itertools.product(
+            ax["noise_pct"], ax["speed"], ax["road_class"], ax["vehicle"], ax["sensor"],
+            ax["seed"])
+    ]
+
+
+def _quick_w3() -> list[str]:
+    # world 3: every vehicle, every grade (phone twice), both classes and speeds, once
+    return [
+        "w3-A-v10-n5-u8-escort-mems-s0",
+        "w3-C-v25-n0-u8-bmw320i-lab-s0",
+        "w3-A-v25-n5-u8-vanagon-phone-s0",
+        "w3-C-v10-n5-u8-vbitruck-ideal-s0",
+        "w3-A-v10-n0-u8-paper-phone-s0",
+        "w3-C-v25-n5-u8-escort-ideal-s0",
+    ]
+
+
 def _paper() -> list[str]:
     seeds = range(5)
     ids = []
@@ -93,6 +131,11 @@ SUITES = {
                     "x class {A,B,C} x unknowns {u5,u8} x seeds {0,1}: 108 scenarios "
                     "(the committed leaderboard)"),
     "paper": (_paper, "the cases of the paper's Tables 4-8 and Figs. 10-12, 5 seeds each"),
+    "quick-w3": (_quick_w3, "world 3: 6 scenarios over its fleet, every sensor grade "
+                 "(phone included), classes A/C, 10/25 m/s"),
+    "standard-w3": (_standard_w3, "world 3: noise {0,5} % x speed {10,25} m/s x class {A,C} x "
+                    "vehicle {paper,escort,bmw320i,vanagon,vbitruck} x sensor "
+                    "{ideal,lab,mems,phone} x seeds {0,1}, u8: 320 scenarios, each its own road"),
 }
 
 
@@ -104,8 +147,8 @@ def suite_ids(name: str) -> list[str]:
 
 
 def suite(name: str) -> list[Scenario]:
-    """The scenarios of a suite (``quick``, ``standard``, ``quick-v1``, ``standard-v1``,
-    ``paper``)."""
+    """The scenarios of a suite (``quick-w3``, ``standard-w3``, ``quick``, ``standard``,
+    ``quick-v1``, ``standard-v1``, ``paper``)."""
     return [Scenario.parse(i) for i in suite_ids(name)]
 
 

@@ -16,13 +16,14 @@ import pandas as pd
 
 from roadbench.physics.drive import Drive
 from roadbench.physics.pavement import Pavement
+from roadbench.physics.road import RoadProfile
 from roadbench.physics.sensors import measure, measure_sensor
 from roadbench.physics.simulator import PROFILE_DX, SIMULATOR_VERSION, default_modes, simulate
 from roadbench.physics.vehicle import PARAMETER_NAMES, STATE_NAMES, HalfCar
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 
-__all__ = ["Task", "Truth", "make_task", "PRIOR_STD", "simulate_scenario"]
+__all__ = ["Task", "Truth", "make_task", "PRIOR_STD", "simulate_scenario", "road_profile"]
 
 #: Standard deviation of the initial-state prior at the window start, per state of
 #: ``[q_dot, q]`` (m/s, rad/s, m, rad): the estimator is told the prior mean (the true
@@ -43,7 +44,9 @@ class Task:
     - ``nominal``: the nominal vehicle; ``unknowns``: names to estimate; ``bounds``:
       their search bounds; ``known``: exact values of all other parameters.
     - ``x0_mean``, ``x0_cov``: prior of the state ``[q_dot, q]`` at the window start.
-    - ``noise_pct``: the stated noise level (% of each channel's RMS).
+    - ``noise_pct``: the stated noise level (% of each channel's RMS; where
+      ``meta["noise_reference"]`` is given, world 3, of the RMS after a linear detrend and
+      a zero-phase high-pass at ``highpass_hz``: ``roadbench.physics.sensors.dynamic_rms``).
     - ``meta``: ``state_names``, ``window_m``; in world 2 also ``world``, ``sensor``
       (the grade's figures: ``rate_hz``, noise density, LSB, offset std),
       ``sensor_noise_std`` (per channel: the grade's white noise std of one sample, SI,
@@ -103,7 +106,8 @@ class Truth:
 
     @property
     def profile(self) -> np.ndarray:
-        """True roughness under the front and rear wheel at the task's samples (N, 2), m."""
+        """True roughness under the front and rear wheel at the task's samples (N, 2), m
+        (world 3: the enveloped road the tyre follows, what estimates are scored against)."""
         i0, i1 = self.window
         return self.drive.roughness[i0:i1:self.stride]
 
@@ -128,11 +132,15 @@ class Truth:
 def _drive_description(scenario: Scenario, vehicle: HalfCar, pavement: Pavement) -> dict:
     from dataclasses import asdict
 
-    from roadbench.scenarios.world import supported_options
+    from roadbench.scenarios.world import envelops, supported_options
 
     extra = {} if scenario.world == 1 else {
         "world": scenario.world, "simulate_options": supported_options(scenario.world),
         "road_entropy": [str(e) for e in scenario.stream_entropy()["road"]]}
+    if scenario.world != 1 and envelops(scenario.world):
+        from roadbench.physics.envelope import ENVELOPE_BASE
+
+        extra["tyre"] = {"envelope": "moving average (ASTM E1926)", "base_m": ENVELOPE_BASE}
     return extra | {
         "simulator_version": SIMULATOR_VERSION,
         "vehicle": vehicle.as_dict(),
@@ -147,11 +155,39 @@ def _drive_description(scenario: Scenario, vehicle: HalfCar, pavement: Pavement)
     }
 
 
+def road_profile(scenario: Scenario, vehicle: HalfCar | None = None,
+                 pavement: Pavement | None = None, enveloped: bool = True) -> RoadProfile:
+    """The road ``scenario`` is driven on (the truth: never give it to an estimator), m:
+    its ISO 8608 profile from the ``road`` stream, from one lead length before the pavement
+    to its end. World 3 (:func:`roadbench.scenarios.world.envelops`): the enveloped road
+    the tyre follows (:func:`roadbench.physics.envelope.envelope`; ``enveloped=False``:
+    the raw road under it, half a 250 mm base longer at each end)."""
+    from roadbench.scenarios.world import envelops
+
+    vehicle = scenario.true_vehicle() if vehicle is None else vehicle
+    pavement = Pavement(L=scenario.length) if pavement is None else pavement
+    wb = vehicle.wheelbase
+    # worlds 2 and 3: one road length for every fleet vehicle (the longest wheelbase)
+    lead = wb if scenario.world == 1 else max(wb, 8.0)
+    if scenario.world != 1 and envelops(scenario.world):
+        from roadbench.physics.envelope import ENVELOPE_BASE, envelope
+
+        # half a base more at each end, so the average is exact wherever a wheel goes
+        m = ENVELOPE_BASE / 2
+        raw = RoadProfile.iso8608(
+            scenario.road_class, pavement.L + lead + 2 * m, PROFILE_DX,
+            scenario.streams()["road"], x_start=-lead - m,
+        )
+        return envelope(raw) if enveloped else raw
+    return RoadProfile.iso8608(
+        scenario.road_class, pavement.L + lead, PROFILE_DX, scenario.streams()["road"],
+        x_start=-lead,
+    )
+
+
 def simulate_scenario(scenario: Scenario, cache: DriveCache | None = None) -> tuple[HalfCar, Drive]:
     """The true vehicle and the simulated drive of ``scenario`` (through ``cache``; a
     hidden scenario's drive is never cached: it must not exist where a worker can read it)."""
-    from roadbench.physics.road import RoadProfile
-
     if scenario.hidden:
         cache = None
 
@@ -161,14 +197,8 @@ def simulate_scenario(scenario: Scenario, cache: DriveCache | None = None) -> tu
     def make() -> Drive:
         from roadbench.scenarios.world import supported_options
 
-        wb = vehicle.wheelbase
         options = {} if scenario.world == 1 else supported_options(scenario.world)
-        # world 2: one road length for every fleet vehicle (the longest wheelbase)
-        lead = wb if scenario.world == 1 else max(wb, 8.0)
-        profile = RoadProfile.iso8608(
-            scenario.road_class, pavement.L + lead, PROFILE_DX, scenario.streams()["road"],
-            x_start=-lead,
-        )
+        profile = road_profile(scenario, vehicle, pavement)
         return simulate(
             profile, vehicle=vehicle, pavement=pavement, speed=scenario.speed,
             dt=scenario.dt, n_modes=scenario.n_modes, tol=scenario.tol, **options,
@@ -193,11 +223,19 @@ def make_task(scenario: Scenario | str, cache: DriveCache | None = None) -> tupl
     else:
         grade = scenario.grade
         stride = grade.decimation(1.0 / scenario.dt)
+        from roadbench.scenarios.world import dynamic_noise
+
+        dynamic = dynamic_noise(scenario.world)
         record = measure_sensor(drive, scenario.channels, grade, scenario.noise_pct,
-                                streams["noise"], streams["sensor"])
+                                streams["noise"], streams["sensor"], dynamic=dynamic)
         sensor_meta = {"world": scenario.world, "sensor": grade.as_dict(),
                        "sensor_noise_std": dict(record.attrs["sensor_noise_std"]),
                        "bias_std": dict(record.attrs["bias_std"])}
+        if dynamic:
+            from roadbench.physics.sensors import NOISE_HIGHPASS_HZ
+
+            sensor_meta["noise_reference"] = {"detrend": "linear",
+                                              "highpass_hz": NOISE_HIGHPASS_HZ}
         noise = {"noise_std": dict(record.attrs["noise_std"]),
                  "bias_std": dict(record.attrs["bias_std"])}
     mask = drive.window(*scenario.window)

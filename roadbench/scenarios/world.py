@@ -8,6 +8,13 @@
   (:mod:`roadbench.physics.fleet`), a sensor grade (:mod:`roadbench.physics.sensors`,
   optionally with a rate, ``mems250``), unilateral tyre contact, and a road that depends
   on its class *and* seed. The ``w2-`` prefix never parses as a world-1 id.
+- **World 3** (ids ``w3-...``, the same fields, e.g. ``w3-A-v10-n5-u8-escort-phone-s0``):
+  world 2's contact, sensors and independent roads, with a fleet every number of which
+  comes from a source a reader can open (:mod:`roadbench.physics.fleet_w3`), a tyre that
+  envelops the road (:mod:`roadbench.physics.envelope`, ASTM E1926's 250 mm moving
+  average), and the stated noise ``n`` % of each channel's *dynamic* RMS (detrended,
+  high-passed: :func:`roadbench.physics.sensors.dynamic_rms`), which long road waves do
+  not inflate. Its streams carry the world number, so no ``w3-`` draw equals a ``w2-`` one.
 
 Every world-dependent simulator option comes from :func:`simulate_options`.
 """
@@ -18,16 +25,21 @@ import inspect
 import warnings
 
 __all__ = ["WORLDS", "PAPER_WORLD", "CURRENT_WORLD", "simulate_options", "supported_options",
-           "world_name"]
+           "world_name", "envelops", "dynamic_noise"]
 
 #: World version -> one-line description.
 WORLDS: dict[int, str] = {
     1: "the paper's world: paper vehicle, ideal 2 kHz sensor, bilateral contact, one road "
        "shape per seed",
     2: "fleet vehicle, sensor grade, unilateral contact, an independent road per scenario",
+    3: "world 2 with a checkable fleet (commonroad-vehicle-models, VBI-2D), an enveloping "
+       "tyre (250 mm moving average) and noise of the high-passed RMS",
 }
 PAPER_WORLD = 1
-CURRENT_WORLD = 2
+#: The newest world (the one a new suite should use); world 2's suite names ``quick`` and
+#: ``standard`` keep meaning world 2 (the committed board's), world 3's are ``quick-w3``,
+#: ``standard-w3`` and ``real``.
+CURRENT_WORLD = 3
 
 _warned: set[str] = set()
 
@@ -45,6 +57,17 @@ def simulate_options(world: int) -> dict:
     if world == PAPER_WORLD:
         return {}
     return {"contact": "unilateral"}
+
+
+def envelops(world: int) -> bool:
+    """True where the tyre envelops the road (world 3 on); the point follower otherwise."""
+    return world >= 3
+
+
+def dynamic_noise(world: int) -> bool:
+    """True where ``n`` % is of the detrended, high-passed RMS (world 3 on); of the plain
+    RMS otherwise."""
+    return world >= 3
 
 
 def supported_options(world: int) -> dict:
