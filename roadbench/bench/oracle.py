@@ -21,7 +21,15 @@ __all__ = ["oracle_estimate", "oracle_inputs"]
 def oracle_inputs(task: Task, truth: Truth) -> dict:
     """The true model of a scenario as keyword arguments of ``oracle_smoother``."""
     meta = truth.drive.meta.get("profile_meta", {})
-    prior = road_prior(float(meta["gd0"]), float(meta["n_min"]))
+    if "gd0" in meta:
+        prior = road_prior(float(meta["gd0"]), float(meta["n_min"]))
+    else:  # a measured road (world 3): its own ISO 8608 fit, over the front wheel's road
+        from roadbench.condition.roadclass import iso8608_class
+
+        dx = truth.scenario.speed * truth.scenario.dt
+        road = truth.drive.roughness[truth.drive.x_wheel[:, 0] >= 0.0, 0]
+        fit = iso8608_class(road, dx)
+        prior = road_prior(float(fit.gd0), 1.0 / (road.size * dx))
     channels = list(task.channels)
     rms = np.sqrt(np.mean(task.record[channels].to_numpy() ** 2, axis=0))
     std = np.array([truth.noise["noise_std"][c] for c in channels])

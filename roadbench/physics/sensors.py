@@ -14,9 +14,9 @@ from roadbench.physics.vehicle import CHANNELS
 __all__ = ["clean_channels", "measure", "add_noise", "dynamic_rms", "NOISE_HIGHPASS_HZ"]
 
 #: World 3's stated noise is p % of each channel's RMS after a linear detrend and this
-#: zero-phase high-pass (Hz): half the lowest body mode of the fleet (1.2 Hz), so that road
-#: waves the vehicle follows quasi-statically (at 10 m/s, those over 20 m) set no noise
-#: level (docs/world.md, "Noise").
+#: zero-phase high-pass (Hz): under half the lowest body mode of world 3's fleet (1.16 Hz,
+#: the paper's vehicle), so that road waves the vehicle follows quasi-statically (at
+#: 10 m/s, those over 20 m) set no noise level (docs/world.md, "World 3").
 NOISE_HIGHPASS_HZ = 0.5
 
 

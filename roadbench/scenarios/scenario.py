@@ -36,6 +36,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Scenario",
+    "measured_road_names",
+    "MEASURED_PATCH_CENTRE",
     "UNKNOWN_ORDER",
     "unknown_set",
     "WEAR_RANGE",
@@ -52,6 +54,9 @@ __all__ = [
 UNKNOWN_ORDER: tuple[str, ...] = (
     "Mv", "Iv", "ks1", "cs1", "cs2", "ks2", "kt1", "kt2", "m1", "m2", "a1", "a2",
 )
+#: Where a measured patch (a short surface scan) is laid in a flat road: its centre at
+#: this front-wheel position, m (the middle of the default identification window).
+MEASURED_PATCH_CENTRE = 80.0
 #: Worn parameter = nominal × U(0.8, 1.2), for the unknown parameters only.
 WEAR_RANGE = (0.8, 1.2)
 #: Search bounds told to the estimator: [0.6, 1.4] × nominal.
@@ -67,11 +72,22 @@ _ID = re.compile(
     r"^(?P<cls>[A-H])-v(?P<v>\d+(?:\.\d+)?)-n(?P<n>\d+(?:\.\d+)?)-u(?P<u>\d+)-s(?P<s>\d+)$"
 )
 _ID_W = re.compile(
-    r"^w(?P<w>\d+)-(?P<cls>[A-H])-v(?P<v>\d+(?:\.\d+)?)-n(?P<n>\d+(?:\.\d+)?)-u(?P<u>\d+)"
+    r"^w(?P<w>\d+)-(?P<cls>[A-H]|[a-z][a-z0-9-]*?)-v(?P<v>\d+(?:\.\d+)?)-n(?P<n>\d+(?:\.\d+)?)-u(?P<u>\d+)"
     r"-(?P<veh>[a-z][a-z0-9]*)-(?P<sen>[a-z]+(?:\d+(?:\.\d+)?)?)-s(?P<s>\d+)$"
 )
 #: Tag mixed into every world-2 stream (so no world-2 stream equals a world-1 one).
 _W2_TAG = 0x77326462
+
+
+def measured_road_names() -> tuple[str, ...]:
+    """Names of the measured profiles a world-3 id may name as its road (in place of the
+    class): :func:`roadbench.physics.measured.measured_names`, or none where that module
+    is absent."""
+    try:
+        from roadbench.physics.measured import measured_names
+    except ImportError:
+        return ()
+    return tuple(measured_names())
 
 
 def unknown_set(count: int) -> tuple[str, ...]:
@@ -128,9 +144,14 @@ class Scenario:
 
     def __post_init__(self) -> None:
         cls = str(self.road_class).upper()
-        if cls not in ISO8608_CLASSES:
-            raise ValueError(f"unknown road class {self.road_class!r}; expected one of A–H")
-        object.__setattr__(self, "road_class", cls)
+        if cls in ISO8608_CLASSES:
+            object.__setattr__(self, "road_class", cls)
+        elif self.world >= 3 and str(self.road_class) in measured_road_names():
+            pass  # a measured road (world 3): its name in place of the class
+        else:
+            known = ", ".join(measured_road_names())
+            raise ValueError(f"unknown road class {self.road_class!r}; expected one of A–H"
+                             + (f" (world 3 also: a measured road, {known})" if known else ""))
         for name in ("speed", "dt", "length"):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
@@ -210,6 +231,11 @@ class Scenario:
         if self.world == 1:
             return ()
         return FLEET_W3_NAMES if self.world >= 3 else tuple(FLEET)
+
+    @property
+    def measured(self) -> bool:
+        """True if the road is a measured profile (world 3; ``road_class`` is its name)."""
+        return self.road_class not in ISO8608_CLASSES
 
     @property
     def grade(self) -> SensorGrade:

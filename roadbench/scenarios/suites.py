@@ -1,7 +1,7 @@
 """Scenario suites. World 3 (:mod:`roadbench.scenarios.world`): ``quick-w3``,
-``standard-w3``. World 2: ``quick``, ``standard`` (the suites of the committed
-``leaderboard/`` and CI's baseline). The paper's world: ``quick-v1``, ``standard-v1``
-and ``paper``."""
+``standard-w3``, ``real`` (measured profiles). World 2: ``quick``, ``standard`` (the
+suites of the committed ``leaderboard/`` and CI's baseline). The paper's world:
+``quick-v1``, ``standard-v1`` and ``paper``."""
 
 from __future__ import annotations
 
@@ -108,6 +108,30 @@ def _quick_w3() -> list[str]:
     ]
 
 
+#: World-3 ``real`` grid: every measured profile shipped (``roadbench.physics.measured``:
+#: long surveyed roads, a segment per seed, and surface patches laid in a flat road),
+#: every vehicle, the two speeds, an instrumented (``mems``) and a ``phone`` grade, 5 %.
+REAL_W3_AXES: dict[str, tuple] = {
+    "noise_pct": (5,),
+    "speed": (10, 25),
+    "vehicle": ("paper", "escort", "bmw320i", "vanagon", "vbitruck"),
+    "sensor": ("mems", "phone"),
+    "seed": (0, 1),
+}
+
+
+def _real() -> list[str]:
+    from roadbench.scenarios.scenario import measured_road_names
+
+    ax = REAL_W3_AXES
+    return [
+        f"w3-{road}-v{speed}-n{noise}-u8-{veh}-{sen}-s{seed}"
+        for road, noise, speed, veh, sen, seed in itertools.product(
+            measured_road_names(), ax["noise_pct"], ax["speed"], ax["vehicle"], ax["sensor"],
+            ax["seed"])
+    ]
+
+
 def _paper() -> list[str]:
     seeds = range(5)
     ids = []
@@ -136,6 +160,9 @@ SUITES = {
     "standard-w3": (_standard_w3, "world 3: noise {0,5} % x speed {10,25} m/s x class {A,C} x "
                     "vehicle {paper,escort,bmw320i,vanagon,vbitruck} x sensor "
                     "{ideal,lab,mems,phone} x seeds {0,1}, u8: 320 scenarios, each its own road"),
+    "real": (_real, "world 3 on measured profiles: every shipped profile x speed {10,25} m/s x "
+             "vehicle {paper,escort,bmw320i,vanagon,vbitruck} x sensor {mems,phone} x "
+             "seeds {0,1} (a long road's segment), 5 %, u8"),
 }
 
 

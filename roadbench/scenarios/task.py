@@ -23,7 +23,8 @@ from roadbench.physics.vehicle import PARAMETER_NAMES, STATE_NAMES, HalfCar
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 
-__all__ = ["Task", "Truth", "make_task", "PRIOR_STD", "simulate_scenario", "road_profile"]
+__all__ = ["Task", "Truth", "make_task", "PRIOR_STD", "simulate_scenario", "road_profile",
+           "measured_road"]
 
 #: Standard deviation of the initial-state prior at the window start, per state of
 #: ``[q_dot, q]`` (m/s, rad/s, m, rad): the estimator is told the prior mean (the true
@@ -141,6 +142,10 @@ def _drive_description(scenario: Scenario, vehicle: HalfCar, pavement: Pavement)
         from roadbench.physics.envelope import ENVELOPE_BASE
 
         extra["tyre"] = {"envelope": "moving average (ASTM E1926)", "base_m": ENVELOPE_BASE}
+    if scenario.measured:  # the road's content: its data file's digest
+        from roadbench.physics.measured import provenance
+
+        extra["measured_sha256"] = provenance(scenario.road_class)["sha256"]
     return extra | {
         "simulator_version": SIMULATOR_VERSION,
         "vehicle": vehicle.as_dict(),
@@ -157,11 +162,12 @@ def _drive_description(scenario: Scenario, vehicle: HalfCar, pavement: Pavement)
 
 def road_profile(scenario: Scenario, vehicle: HalfCar | None = None,
                  pavement: Pavement | None = None, enveloped: bool = True) -> RoadProfile:
-    """The road ``scenario`` is driven on (the truth: never give it to an estimator), m:
-    its ISO 8608 profile from the ``road`` stream, from one lead length before the pavement
-    to its end. World 3 (:func:`roadbench.scenarios.world.envelops`): the enveloped road
-    the tyre follows (:func:`roadbench.physics.envelope.envelope`; ``enveloped=False``:
-    the raw road under it, half a 250 mm base longer at each end)."""
+    """The road ``scenario`` is driven on (the truth: never give it to an estimator), m,
+    from one lead length before the pavement to its end: its ISO 8608 profile from the
+    ``road`` stream, or (world 3) the measured profile it names (:func:`measured_road`).
+    World 3 (:func:`roadbench.scenarios.world.envelops`): the enveloped road the tyre
+    follows (:func:`roadbench.physics.envelope.envelope`; ``enveloped=False``: the raw
+    road under it, half a 250 mm base longer at each end)."""
     from roadbench.scenarios.world import envelops
 
     vehicle = scenario.true_vehicle() if vehicle is None else vehicle
@@ -174,15 +180,53 @@ def road_profile(scenario: Scenario, vehicle: HalfCar | None = None,
 
         # half a base more at each end, so the average is exact wherever a wheel goes
         m = ENVELOPE_BASE / 2
-        raw = RoadProfile.iso8608(
-            scenario.road_class, pavement.L + lead + 2 * m, PROFILE_DX,
-            scenario.streams()["road"], x_start=-lead - m,
-        )
+        if scenario.measured:
+            raw = measured_road(scenario, -lead - m, pavement.L + m)
+        else:
+            raw = RoadProfile.iso8608(
+                scenario.road_class, pavement.L + lead + 2 * m, PROFILE_DX,
+                scenario.streams()["road"], x_start=-lead - m,
+            )
         return envelope(raw) if enveloped else raw
     return RoadProfile.iso8608(
         scenario.road_class, pavement.L + lead, PROFILE_DX, scenario.streams()["road"],
         x_start=-lead,
     )
+
+
+def measured_road(scenario: Scenario, start: float, stop: float) -> RoadProfile:
+    """The measured road of a world-3 scenario over ``[start, stop]`` (m, pavement
+    coordinates), resampled every ``PROFILE_DX`` by linear interpolation.
+
+    A long road (``kind = "road"``): the segment beginning ``(seed mod n) * (stop -
+    start)`` m into the record, ``n`` the number of whole segments it holds (seeds
+    cycle through them). A patch (a short scan): laid in a flat road
+    (:func:`roadbench.physics.measured.lay_in_flat`), its centre under the front wheel at
+    ``MEASURED_PATCH_CENTRE`` m. ``meta`` keeps the profile's provenance (sha256)."""
+    from roadbench.physics.measured import MEASURED, lay_in_flat, measured_profile
+    from roadbench.scenarios.scenario import MEASURED_PATCH_CENTRE
+
+    name = scenario.road_class
+    source = measured_profile(name)
+    span = stop - start
+    n = int(round(span / PROFILE_DX)) + 1
+    if MEASURED[name].kind == "patch":
+        at = MEASURED_PATCH_CENTRE - start - source.length / 2
+        laid = lay_in_flat(source, span, at, dx=PROFILE_DX)
+        z = laid.z[:n]
+        where = {"laid_at_m": float(at + start)}
+    else:
+        segments = int((source.length + 1e-9) // span)
+        if segments < 1:
+            raise ValueError(f"measured road {name!r} ({source.length:g} m) is shorter than a "
+                             f"drive ({span:g} m)")
+        offset = (scenario.seed % segments) * span
+        z = np.interp(offset + PROFILE_DX * np.arange(n), source.x - source.x[0], source.z)
+        where = {"offset_m": float(offset)}
+    prov = source.meta.get("provenance", {})
+    meta = {"measured": name, "sha256": str(prov.get("sha256", "")), **where}
+    return RoadProfile(start + PROFILE_DX * np.arange(n), z, label=f"measured {name}",
+                       meta=meta)
 
 
 def simulate_scenario(scenario: Scenario, cache: DriveCache | None = None) -> tuple[HalfCar, Drive]:
