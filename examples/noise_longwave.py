@@ -1,13 +1,19 @@
-"""World 3's noise reference, measured: does a long-wave road bias the parameters?
+"""World 3's noise rule, measured: does a long-wave road bias the parameters?
 
 ``mve-cuckoo-w`` at 10 m/s, 5 % noise, ideal sensor, on (1) a synthetic road with strong
 long waves added (ISO 8608 class A plus waves of 20-150 m at 25 times class A's level
-there), the stated noise n % of each channel's plain RMS (world 2's rule); (2) the same
-road and drive, n % of the detrended, high-passed RMS (world 3's rule,
-``roadbench.physics.sensors.dynamic_rms``); (3) plain synthetic class A, world 3's rule.
-Prints per run the mean |error| and the mean signed error of the eight parameters, %.
+there), the stated noise n % of each channel's own RMS (world 2's rule); (2) the same
+road and drive, n % of each channel's class-A reference RMS (world 3's rule,
+``roadbench.physics.sensors.reference_rms``); (3) plain synthetic class A, world 3's rule.
+Prints per run the mean |error| and the mean signed error of the eight parameters, %,
+and how much the long waves inflate the displacement channels (their RMS over their
+detrended, 0.5 Hz high-passed RMS, ``roadbench.physics.sensors.dynamic_rms``).
 
     python examples/noise_longwave.py [--seeds 0 1 2 3] [--vehicle paper]
+    python examples/noise_longwave.py --road sorel-surveyed --seeds 0 1 2
+
+``--road NAME`` drives a measured road of ``roadbench.physics.measured`` instead of the
+synthetic long-wave one (a long road's seeds are its successive 148 m segments).
 
 Every random draw is seeded (the scenario's streams; the long waves from
 ``SeedSequence([seed, 20, 150])``).
@@ -46,7 +52,7 @@ def long_waves(x: np.ndarray, seed: int) -> np.ndarray:
 def run(sid: str, long: bool, dynamic: bool, cache: DriveCache) -> dict:
     from roadbench_baselines.variants import MVECuckooW
 
-    original_profile, original_dynamic = task_module.road_profile, world_module.dynamic_noise
+    original_profile, original_dynamic = task_module.road_profile, world_module.reference_noise
     s = Scenario.parse(sid)
 
     def profile(scenario, vehicle=None, pavement=None, enveloped=True):
@@ -56,13 +62,13 @@ def run(sid: str, long: bool, dynamic: bool, cache: DriveCache) -> dict:
         return RoadProfile(p.x, p.z + long_waves(p.x, scenario.seed), label=p.label + " + long")
 
     task_module.road_profile = profile
-    world_module.dynamic_noise = lambda world: dynamic
+    world_module.reference_noise = lambda world: dynamic
     try:
         # the drive cache keys on the scenario: keep long-wave drives apart
         task, truth = task_module.make_task(s, cache if not long else DriveCache(
             cache.directory / "long"))
     finally:
-        task_module.road_profile, world_module.dynamic_noise = original_profile, original_dynamic
+        task_module.road_profile, world_module.reference_noise = original_profile, original_dynamic
     est = MVECuckooW().estimate(task)
     err = np.array([100 * (est.parameters[p] / v - 1) for p, v in truth.parameters.items()])
     disp = [c for c in ("disp_body", "disp_front") if c in task.channels]
@@ -77,16 +83,29 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--vehicle", default="paper")
     ap.add_argument("--speed", default="10")
+    ap.add_argument("--road", default="", help="a measured road instead of the synthetic one")
+    ap.add_argument("--cases", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--cutoff", type=float, default=None,
+                    help="the reference's high-pass, Hz (default NOISE_HIGHPASS_HZ)")
+    ap.add_argument("--cache", default=None, help="a drive cache directory (default: temporary)")
     args = ap.parse_args()
-    cases = [("long waves, n % of plain RMS (world 2's rule)", True, False),
-             ("long waves, n % of high-passed RMS (world 3's)", True, True),
-             ("class A, n % of high-passed RMS (world 3's)", False, True)]
+    if args.cutoff is not None:
+        import roadbench.physics.sensors as sensors
+
+        sensors.NOISE_HIGHPASS_HZ = args.cutoff
+    road = args.road or "A"
+    cases = [(f"{args.road or 'long waves'}, n % of own RMS (world 2's rule)",
+              not args.road, False, road),
+             (f"{args.road or 'long waves'}, n % of class-A reference RMS (world 3's)",
+              not args.road, True, road),
+             ("class A, n % of class-A reference RMS (world 3's)", False, True, "A")]
+    cases = [cases[i] for i in args.cases]
     with tempfile.TemporaryDirectory() as tmp:
-        cache = DriveCache(tmp)
-        for label, long, dynamic in cases:
+        cache = DriveCache(args.cache or tmp)
+        for label, long, dynamic, rd in cases:
             rows = []
             for seed in args.seeds:
-                sid = f"w3-A-v{args.speed}-n5-u8-{args.vehicle}-ideal-s{seed}"
+                sid = f"w3-{rd}-v{args.speed}-n5-u8-{args.vehicle}-ideal-s{seed}"
                 r = run(sid, long, dynamic, cache)
                 rows.append(r)
                 print(f"  {sid} {label}: mean |err| {r['mean_abs']:.2f} %, mean signed "

@@ -35,22 +35,15 @@ def noise_std(task: Task, channels: Sequence[str]) -> np.ndarray:
     clean RMS is estimated from the whole record without the truth. A floor of 1e-6 of
     the RMS keeps ``R`` invertible at 0 % noise. In world 2 the sensor grade's stated
     white noise (``task.meta["sensor_noise_std"]``) is added in quadrature. In world 3
-    (``task.meta["noise_reference"]``) ``p`` % is of the clean channel's detrended,
-    high-passed RMS (:func:`roadbench.physics.sensors.dynamic_rms`), estimated from the
-    record's the same way, the sensor's white noise (which the high-pass passes) taken out
-    first.
+    (``task.meta["noise_reference"]``) ``p`` % is of the stated reference RMS of each
+    channel, an absolute level: the std is exactly ``p × rms``.
     """
     p = task.noise_pct / 100.0
     sensor = task.meta.get("sensor_noise_std")
     reference = task.meta.get("noise_reference")
     if reference:
-        from roadbench.physics.sensors import dynamic_rms
-
-        rms = dynamic_rms(task.record[list(channels)].to_numpy(), task.dt,
-                          reference["highpass_hz"])
-        white = np.array([sensor[c] for c in channels]) if sensor else np.zeros(len(channels))
-        clean = np.sqrt(np.maximum(rms**2 - white**2, 0.0) / (1.0 + p**2))
-        std = np.maximum(p * clean, 1e-6 * rms)
+        rms = np.array([reference["rms"][c] for c in channels])
+        std = np.maximum(p * rms, 1e-6 * rms)
     else:
         rms = np.sqrt(np.mean(task.record[list(channels)].to_numpy() ** 2, axis=0))
         std = np.maximum(p * rms / np.sqrt(1.0 + p**2), 1e-6 * rms)

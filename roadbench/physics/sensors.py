@@ -9,14 +9,15 @@ import pandas as pd
 import scipy.signal
 
 from roadbench.physics.drive import Drive
-from roadbench.physics.vehicle import CHANNELS
+from roadbench.physics.vehicle import CHANNELS, HalfCar
 
-__all__ = ["clean_channels", "measure", "add_noise", "dynamic_rms", "NOISE_HIGHPASS_HZ"]
+__all__ = ["clean_channels", "measure", "add_noise", "dynamic_rms", "reference_rms",
+           "NOISE_HIGHPASS_HZ"]
 
-#: World 3's stated noise is p % of each channel's RMS after a linear detrend and this
-#: zero-phase high-pass (Hz): under half the lowest body mode of world 3's fleet (1.16 Hz,
-#: the paper's vehicle), so that road waves the vehicle follows quasi-statically (at
-#: 10 m/s, those over 20 m) set no noise level (docs/world.md, "World 3").
+#: The band world 3's noise reference (:func:`reference_rms`) starts at, Hz: a zero-phase
+#: high-pass under half the lowest body mode of world 3's fleet (1.16 Hz, the paper's
+#: vehicle), so that road waves the vehicle follows quasi-statically (at 10 m/s, those
+#: over 20 m) count for nothing (docs/world.md, "World 3").
 NOISE_HIGHPASS_HZ = 0.5
 
 
@@ -31,10 +32,12 @@ def clean_channels(drive: Drive, channels: Sequence[str]) -> np.ndarray:
     return np.column_stack(cols) if cols else np.empty((drive.n_samples, 0))
 
 
-def dynamic_rms(values: np.ndarray, dt: float, cutoff: float = NOISE_HIGHPASS_HZ) -> np.ndarray:
+def dynamic_rms(values: np.ndarray, dt: float, cutoff: float | None = None) -> np.ndarray:
     """RMS of each column of ``values`` (N, m) sampled every ``dt`` s after a linear
-    detrend and a zero-phase 2nd-order Butterworth high-pass at ``cutoff`` Hz (applied
-    forward and backward: 4th-order magnitude, no phase), in the columns' units."""
+    detrend and a zero-phase 2nd-order Butterworth high-pass at ``cutoff`` Hz (default
+    :data:`NOISE_HIGHPASS_HZ`; applied forward and backward: 4th-order magnitude, no
+    phase), in the columns' units."""
+    cutoff = NOISE_HIGHPASS_HZ if cutoff is None else float(cutoff)
     values = np.asarray(values, float)
     if values.ndim == 1:
         values = values[:, None]
@@ -43,12 +46,54 @@ def dynamic_rms(values: np.ndarray, dt: float, cutoff: float = NOISE_HIGHPASS_HZ
     return np.sqrt(np.mean(scipy.signal.sosfiltfilt(sos, flat, axis=0) ** 2, axis=0))
 
 
+def reference_rms(
+    vehicle: HalfCar,
+    channels: Sequence[str],
+    speed: float,
+    rate_hz: float,
+    gd0: float | None = None,
+    cutoff: float | None = None,
+    envelope_base: float = 0.25,
+    n_freq: int = 4000,
+) -> np.ndarray:
+    """The RMS each channel of ``vehicle`` would have on an ISO 8608 road of level
+    ``gd0`` (m³; default class A's, 16e-6) at ``speed`` m/s, in the band the world-3
+    noise rule looks at: from the zero-phase high-pass at ``cutoff`` Hz (default
+    :data:`NOISE_HIGHPASS_HZ`; its forward-backward power gain ``1/(1+(fc/f)^4)^2``) up
+    to the sensor's Nyquist frequency ``rate_hz / 2``, the road seen through the tyre's
+    ``envelope_base`` moving average (gain ``sinc²(n B)``). SI units of each channel.
+
+    Exact for the linear half car on a rigid road (no pavement, no lift-off): the road's
+    temporal PSD is ``G_d(f/v)/v``, the rear wheel sees it one wheelbase later, so a
+    channel's PSD is ``|H_1(f) + H_2(f) e^{-i 2 pi f b/v}|² G_d(f/v)/v``, integrated on a
+    log-spaced grid of ``n_freq`` points (trapezoid).
+    """
+    from roadbench.physics.road import ISO8608_GD0, ISO8608_N0
+
+    gd0 = ISO8608_GD0["A"] if gd0 is None else float(gd0)
+    fc = NOISE_HIGHPASS_HZ if cutoff is None else float(cutoff)
+    f = np.geomspace(fc / 20.0, rate_hz / 2.0, n_freq)
+    a, g = vehicle.state_space()
+    c, h = vehicle.measurement(list(channels))
+    w = 2j * np.pi * f
+    # H(f) = C (iw I - A)^-1 G + H, for both wheel inputs: (F, m, 2)
+    resolvent = np.linalg.solve(w[:, None, None] * np.eye(8)[None] - a[None], g[None])
+    hf = np.einsum("mk,fkj->fmj", c, resolvent) + h[None]
+    delay = np.exp(-w * vehicle.wheelbase / speed)
+    gain = hf[:, :, 0] + hf[:, :, 1] * delay[:, None]
+    n = f / speed
+    road = gd0 * (n / ISO8608_N0) ** -2 / speed * np.sinc(n * envelope_base) ** 2
+    highpass = 1.0 / (1.0 + (fc / f) ** 4) ** 2
+    psd = np.abs(gain) ** 2 * (road * highpass)[:, None]
+    return np.sqrt(np.trapezoid(psd, f, axis=0))
+
+
 def add_noise(
     clean: np.ndarray, noise_pct: float, rng: np.random.Generator,
     reference_rms: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Add white Gaussian noise of std ``noise_pct/100 × RMS`` of each clean channel (or
-    of ``reference_rms``, per channel, if given: world 3's :func:`dynamic_rms`).
+    of ``reference_rms``, per channel, if given: world 3's :func:`reference_rms`).
 
     Returns ``(noisy, std)`` with ``std`` the per-channel noise standard deviation (SI).
     The draws are independent per channel and come from ``rng`` only.
@@ -115,14 +160,14 @@ def measure_sensor(
     noise_pct: float,
     noise_rng: np.random.Generator,
     bias_rng: np.random.Generator,
-    dynamic: bool = False,
+    reference: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Channels of ``drive`` as delivered by sensor ``grade`` (worlds 2 and 3), SI units.
 
     The clean channels are low-pass filtered and decimated to the grade's rate
     (zero-phase FIR anti-aliasing, ``scipy.signal.decimate``), then get, in order: the
     proportional white noise of ``noise_pct`` % (as the paper's, of the decimated RMS;
-    ``dynamic=True``, world 3: of the decimated channel's :func:`dynamic_rms`),
+    world 3: of ``reference``, per channel, :func:`reference_rms`),
     the sensor's white noise (:meth:`SensorGrade.white_std`), a constant offset per
     channel (:meth:`SensorGrade.bias_std`, from ``bias_rng``), and rounding to the
     quantisation step. Returns a DataFrame with ``t`` (s) and the channels; ``attrs``
@@ -139,8 +184,7 @@ def measure_sensor(
     if q > 1:
         clean = scipy.signal.decimate(clean, q, ftype="fir", axis=0, zero_phase=True)
         t = t[::q][: clean.shape[0]]
-    ref = dynamic_rms(clean, drive.dt * q) if dynamic else None
-    noisy, pct_std = add_noise(clean, noise_pct, noise_rng, ref)
+    noisy, pct_std = add_noise(clean, noise_pct, noise_rng, reference)
     white = np.array([grade.white_std(c) for c in channels])
     # rounding adds its own lsb²/12 on the quantised (non-derived) acceleration channels
     lsb = np.array([grade.acc_lsb if CHANNELS[c] in (("acc", 0), ("acc", 2), ("acc", 3))

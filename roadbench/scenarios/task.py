@@ -46,8 +46,9 @@ class Task:
       their search bounds; ``known``: exact values of all other parameters.
     - ``x0_mean``, ``x0_cov``: prior of the state ``[q_dot, q]`` at the window start.
     - ``noise_pct``: the stated noise level (% of each channel's RMS; where
-      ``meta["noise_reference"]`` is given, world 3, of the RMS after a linear detrend and
-      a zero-phase high-pass at ``highpass_hz``: ``roadbench.physics.sensors.dynamic_rms``).
+      ``meta["noise_reference"]`` is given, world 3, of its ``rms`` per channel: the RMS
+      the nominal vehicle's channel has on a class-A road at this speed above
+      ``highpass_hz``, ``roadbench.physics.sensors.reference_rms``: an absolute level).
     - ``meta``: ``state_names``, ``window_m``; in world 2 also ``world``, ``sensor``
       (the grade's figures: ``rate_hz``, noise density, LSB, offset std),
       ``sensor_noise_std`` (per channel: the grade's white noise std of one sample, SI,
@@ -200,9 +201,9 @@ def measured_road(scenario: Scenario, start: float, stop: float) -> RoadProfile:
 
     A long road (``kind = "road"``): the segment beginning ``(seed mod n) * (stop -
     start)`` m into the record, ``n`` the number of whole segments it holds (seeds
-    cycle through them). A patch (a short scan): laid in a flat road
-    (:func:`roadbench.physics.measured.lay_in_flat`), its centre under the front wheel at
-    ``MEASURED_PATCH_CENTRE`` m. ``meta`` keeps the profile's provenance (sha256)."""
+    cycle through them), less its own least-squares line. A patch (a short scan): laid
+    in a flat road (:func:`roadbench.physics.measured.lay_in_flat`), its centre under the
+    front wheel at ``MEASURED_PATCH_CENTRE`` m. ``meta`` keeps the profile's provenance (sha256)."""
     from roadbench.physics.measured import MEASURED, lay_in_flat, measured_profile
     from roadbench.scenarios.scenario import MEASURED_PATCH_CENTRE
 
@@ -222,6 +223,9 @@ def measured_road(scenario: Scenario, start: float, stop: float) -> RoadProfile:
                              f"drive ({span:g} m)")
         offset = (scenario.seed % segments) * span
         z = np.interp(offset + PROFILE_DX * np.arange(n), source.x - source.x[0], source.z)
+        # the segment's own grade and datum are not roughness either (as for the record)
+        xs = PROFILE_DX * np.arange(n)
+        z = z - np.polyval(np.polyfit(xs, z, 1), xs)
         where = {"offset_m": float(offset)}
     prov = source.meta.get("provenance", {})
     meta = {"measured": name, "sha256": str(prov.get("sha256", "")), **where}
@@ -267,19 +271,27 @@ def make_task(scenario: Scenario | str, cache: DriveCache | None = None) -> tupl
     else:
         grade = scenario.grade
         stride = grade.decimation(1.0 / scenario.dt)
-        from roadbench.scenarios.world import dynamic_noise
+        from roadbench.scenarios.world import reference_noise
 
-        dynamic = dynamic_noise(scenario.world)
+        reference = None
+        if reference_noise(scenario.world):
+            from roadbench.physics.envelope import ENVELOPE_BASE
+            from roadbench.physics.road import ISO8608_GD0
+            from roadbench.physics.sensors import NOISE_HIGHPASS_HZ, reference_rms
+
+            # of the nominal vehicle (public): the level says nothing about the truth
+            reference = reference_rms(scenario.nominal_vehicle(), scenario.channels,
+                                      scenario.speed, grade.rate_hz)
         record = measure_sensor(drive, scenario.channels, grade, scenario.noise_pct,
-                                streams["noise"], streams["sensor"], dynamic=dynamic)
+                                streams["noise"], streams["sensor"], reference=reference)
         sensor_meta = {"world": scenario.world, "sensor": grade.as_dict(),
                        "sensor_noise_std": dict(record.attrs["sensor_noise_std"]),
                        "bias_std": dict(record.attrs["bias_std"])}
-        if dynamic:
-            from roadbench.physics.sensors import NOISE_HIGHPASS_HZ
-
-            sensor_meta["noise_reference"] = {"detrend": "linear",
-                                              "highpass_hz": NOISE_HIGHPASS_HZ}
+        if reference is not None:
+            sensor_meta["noise_reference"] = {
+                "road": "ISO 8608 class A", "gd0": ISO8608_GD0["A"],
+                "highpass_hz": NOISE_HIGHPASS_HZ, "envelope_base_m": ENVELOPE_BASE,
+                "rms": dict(zip(scenario.channels, map(float, reference), strict=True))}
         noise = {"noise_std": dict(record.attrs["noise_std"]),
                  "bias_std": dict(record.attrs["bias_std"])}
     mask = drive.window(*scenario.window)

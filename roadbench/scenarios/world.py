@@ -12,9 +12,11 @@
   world 2's contact, sensors and independent roads, with a fleet every number of which
   comes from a source a reader can open (:mod:`roadbench.physics.fleet_w3`), a tyre that
   envelops the road (:mod:`roadbench.physics.envelope`, ASTM E1926's 250 mm moving
-  average), and the stated noise ``n`` % of each channel's *dynamic* RMS (detrended,
-  high-passed: :func:`roadbench.physics.sensors.dynamic_rms`), which long road waves do
-  not inflate. Its streams carry the world number, so no ``w3-`` draw equals a ``w2-`` one.
+  average), and noise that does not depend on the road driven: ``n`` % of the RMS each
+  channel of the *nominal* vehicle has on an ISO 8608 class-A road at the scenario's
+  speed, above 0.5 Hz (:func:`roadbench.physics.sensors.reference_rms`), an absolute
+  level per channel that long road waves, or a rougher road, do not change. Its streams
+  carry the world number, so no ``w3-`` draw equals a ``w2-`` one.
 
 Every world-dependent simulator option comes from :func:`simulate_options`.
 """
@@ -25,7 +27,7 @@ import inspect
 import warnings
 
 __all__ = ["WORLDS", "PAPER_WORLD", "CURRENT_WORLD", "simulate_options", "supported_options",
-           "world_name", "envelops", "dynamic_noise"]
+           "world_name", "envelops", "reference_noise"]
 
 #: World version -> one-line description.
 WORLDS: dict[int, str] = {
@@ -33,7 +35,7 @@ WORLDS: dict[int, str] = {
        "shape per seed",
     2: "fleet vehicle, sensor grade, unilateral contact, an independent road per scenario",
     3: "world 2 with a checkable fleet (commonroad-vehicle-models, VBI-2D), an enveloping "
-       "tyre (250 mm moving average) and noise of the high-passed RMS",
+       "tyre (250 mm moving average) and noise of a class-A reference RMS per channel",
 }
 PAPER_WORLD = 1
 #: The newest world (the one a new suite should use); world 2's suite names ``quick`` and
@@ -64,8 +66,9 @@ def envelops(world: int) -> bool:
     return world >= 3
 
 
-def dynamic_noise(world: int) -> bool:
-    """True where ``n`` % is of the detrended, high-passed RMS (world 3 on); of the plain
+def reference_noise(world: int) -> bool:
+    """True where ``n`` % is of each channel's class-A reference RMS, an absolute level
+    (world 3 on: :func:`roadbench.physics.sensors.reference_rms`); of the channel's own
     RMS otherwise."""
     return world >= 3
 
