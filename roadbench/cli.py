@@ -242,15 +242,22 @@ def _cmd_assess(args: argparse.Namespace) -> int:
     summary = {"iri_m_per_km": result.iri, "iri_condition": iri_condition(result.iri),
                "iri_condition_scale": fhwa, "iso8608_class": result.road_class,
                "iso8608_scale": iso, "gd0_m3": result.gd0, "estimator": name,
+               "liftoff_checked": result.airborne is not None,
+               "airborne_pct": (100.0 * float(result.airborne.mean())
+                                if result.airborne is not None else float("nan")),
+               "unreliable_segments": int((seg["confidence"] == "unreliable").sum()),
+               "params_on_bounds": ";".join(f"{k}:{v}" for k, v in
+                                            sorted(result.bounded.items())),
                **{f"param_{k}": v for k, v in result.parameters.items()}}
     import pandas as pd
 
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     plot_assessment(result, out / "report.png")
-    print(f"{'start (m)':>10} {'end (m)':>8} {'IRI (m/km)':>11}  condition (FHWA IRI band)")
+    print(f"{'start (m)':>10} {'end (m)':>8} {'IRI (m/km)':>11} {'airborne':>9}  "
+          f"{'confidence':<11} condition (FHWA IRI band)")
     for _, r in seg.iterrows():
-        print(f"{r['start_m']:>10.1f} {r['end_m']:>8.1f} {r['iri_m_per_km']:>11.3f}  "
-              f"{r['condition']}")
+        print(f"{r['start_m']:>10.1f} {r['end_m']:>8.1f} {r['iri_m_per_km']:>11.3f} "
+              f"{r['airborne_pct']:>8.2f}%  {r['confidence']:<11} {r['condition']}")
     print(f"whole: IRI {result.iri:.3f} m/km, {iri_condition(result.iri)} by the FHWA IRI "
           f"bands; ISO 8608 class {result.road_class} (G_d(n0) = {result.gd0:.3g} m³)")
     print(f"scales: condition = {fhwa}; class = {iso}. They are different scales: an ISO "
