@@ -502,6 +502,60 @@ def _cmd_new_plugin(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_profiles(args: argparse.Namespace) -> int:
+    import warnings
+
+    from roadbench.condition.iri import iri
+    from roadbench.condition.roadclass import iso8608_class
+    from roadbench.physics.measured import (
+        MEASURED,
+        measured_names,
+        measured_profile,
+        provenance,
+        read_profile,
+    )
+
+    for f in args.files:
+        if not Path(f).is_file():
+            raise UsageError(f"profile file not found: {f}")
+    if args.out:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {out} is a file; give a directory")
+    if args.files:
+        rows = [(Path(f).name, read_profile(f, lateral=args.lateral), "", "") for f in args.files]
+    else:
+        rows = []
+        for name in measured_names():
+            prov = provenance(name)
+            rows.append((name, measured_profile(name), MEASURED[name].kind,
+                         f"{prov['licence']}, {prov['repository']} {prov['path']} "
+                         f"@ {prov['commit'][:10]}"))
+    table = []
+    for name, prof, kind, source in rows:  # every fit before any output
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit = iso8608_class(prof.z - prof.z.mean(), prof.dx)
+        table.append((name, prof, kind, source, fit, iri(prof.z, prof.dx), bool(caught)))
+    print(f"{'profile':<22} {'kind':<6} {'length':>8} {'dx':>7} {'IRI':>7} {'class':>5} "
+          f"{'G_d(n0)':>9} {'w':>5}  source")
+    print(f"{'':<22} {'':<6} {'(m)':>8} {'(m)':>7} {'(m/km)':>7} {'':>5} {'(m³)':>9} "
+          f"{'':>5}  (ISO 8608 fit: G_d(n0) at w = 2, free waviness w)")
+    for name, prof, kind, source, fit, value, short in table:
+        print(f"{name:<22} {kind:<6} {prof.length:>8.2f} {prof.dx:>7.3g} {value:>7.2f} "
+              f"{fit.road_class + ('*' if short else ''):>5} {fit.gd0:>9.3g} "
+              f"{fit.waviness:>5.2f}  {source}")
+        if args.out:
+            out.mkdir(parents=True, exist_ok=True)
+            prof.to_csv(out / f"{Path(name).stem}.csv")
+    if any(r[-1] for r in table):
+        print("* profile too short for a well-resolved fit (ISO 8608 class extrapolated "
+              "below 0.15 cycles/m)")
+    if args.out:
+        print(f"wrote {len(rows)} profile(s) as x, z CSV to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``roadbench`` command."""
     from roadbench._version import __version__
@@ -656,6 +710,18 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--param-tolerance", type=_positive(), default=1.0, metavar="PP",
                      help="parameter error increase allowed, percentage points (default 1)")
     chk.set_defaults(func=_cmd_check)
+
+    prof = sub.add_parser(
+        "profiles", help="measured road profiles: the shipped ones, or your files",
+        description="List the measured profiles shipped with roadbench (name, kind, length, "
+        "spacing, IRI, ISO 8608 fit and waviness, licence and source), or the same for "
+        "FILE(s): x, z text/CSV or OpenCRG .crg (a longitudinal cut at --lateral).",
+    )
+    prof.add_argument("files", nargs="*", metavar="FILE", help="profile files (optional)")
+    prof.add_argument("--lateral", type=float, default=0.0,
+                      help="lateral offset of a .crg cut, m, left positive (default 0)")
+    prof.add_argument("--out", metavar="DIR", help="also write each profile as x, z CSV")
+    prof.set_defaults(func=_cmd_profiles)
 
     new = sub.add_parser(
         "new-plugin", help="write a complete estimator plugin package to start from",

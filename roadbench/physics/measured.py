@@ -48,7 +48,13 @@ __all__ = [
     "read_xz",
     "read_crg",
     "lay_in_flat",
+    "road_for_drive",
+    "PATCH_AT",
 ]
+
+#: Where a patch starts on a drive's pavement, m (``road_for_drive``): 60 m of flat road
+#: first, so the vehicle is settled when it reaches it.
+PATCH_AT = 60.0
 
 #: Where the shipped profiles and their provenance files are.
 DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "profiles"
@@ -156,6 +162,34 @@ def lay_in_flat(patch: RoadProfile, length: float, at: float,
     z[inside] = np.interp(x[inside] - at, px, pz)
     return RoadProfile(x, z, label=f"{patch.label} in a flat road",
                        meta={**patch.meta, "laid_at_m": float(at), "road_length_m": float(length)})
+
+
+def road_for_drive(name: str, pavement_length: float, wheelbase: float, *,
+                   start: float = 0.0, patch_at: float = PATCH_AT,
+                   dx: float | None = None) -> RoadProfile:
+    """The road of a drive over shipped profile ``name``: a profile covering
+    ``[-wheelbase, pavement_length]`` (m), what :func:`roadbench.simulate` needs.
+
+    A long road (kind ``road``) is cut from ``start`` m of the profile on (its own
+    spacing unless ``dx``); a patch (kind ``patch``) is laid in a flat road at
+    ``patch_at`` m (:func:`lay_in_flat`, spacing ``dx``, default 0.005 m, the simulator's
+    ``PROFILE_DX``). ``ValueError`` if a road is too short from ``start``.
+    """
+    prof = measured_profile(name)
+    total = pavement_length + wheelbase
+    if MEASURED[name].kind == "patch":
+        laid = lay_in_flat(prof, total, patch_at + wheelbase, 0.005 if dx is None else dx)
+        return RoadProfile(laid.x - wheelbase, laid.z, label=name, meta=laid.meta)
+    if start < 0 or start + total > prof.length + 1e-9:
+        raise ValueError(f"{name} is {prof.length:g} m long: a drive of {total:g} m "
+                         f"(pavement and one wheelbase) from {start:g} m does not fit")
+    step = prof.dx if dx is None else float(dx)
+    x = start + step * np.arange(int(np.floor(total / step + 1e-9)) + 1)
+    if x[-1] < start + total - 1e-9:
+        x = np.r_[x, x[-1] + step]
+    z = prof.elevation(x)
+    return RoadProfile(x - start - wheelbase, z, label=name,
+                       meta={**prof.meta, "cut_from_m": float(start)})
 
 
 # --------------------------------------------------------------------------- readers
