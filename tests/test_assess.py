@@ -208,3 +208,144 @@ def test_assess_shows_a_progress_bar_while_it_estimates(exported, capsys):
     assert "estimating (mve-cuckoo)" in err and "100%" in err
     assess(task, "mve-nominal")
     assert capsys.readouterr().err == ""
+
+
+# --------------------------------------------------------------------------- real roads
+from roadbench.assess import (  # noqa: E402
+    G_RATIO_BAND,
+    _acc_disp_ratio,
+    liftoff,
+    on_bounds,
+    tyre_load_fraction,
+)
+from roadbench.physics.fleet import FLEET  # noqa: E402
+from roadbench.physics.measured import road_for_drive  # noqa: E402
+from roadbench.physics.pavement import Pavement  # noqa: E402
+from roadbench.physics.simulator import simulate  # noqa: E402
+
+CAR = FLEET["car"].vehicle
+
+
+def _old_ratio(acc, disp, dt):
+    """The unit check as it was: an unwindowed FFT of the raw records (the reference
+    showing the new check's test drive is one the old check refused)."""
+    f = np.fft.rfftfreq(acc.size, dt)
+    band = (f >= 1.0) & (f <= 5.0)
+    a = np.abs(np.fft.rfft(acc - acc.mean()))[band]
+    d = np.abs(np.fft.rfft(disp - disp.mean()))[band] * (2 * np.pi * f[band]) ** 2
+    return float(np.median(a / d))
+
+
+@pytest.fixture(scope="module")
+def surveyed_drive(tmp_path_factory):
+    """The car at 25 m/s over the first 140 m of the surveyed road (a sag vertical curve:
+    the record does not return to its start), exported with 5 % noise."""
+    road = road_for_drive("sorel-surveyed", 140.0, CAR.wheelbase)
+    d = simulate(road, vehicle=CAR, pavement=Pavement(L=140.0), speed=25.0,
+                 contact="unilateral")
+    df = measure(d, list(CHANNELS), noise_pct=5.0, seed=0)
+    path = tmp_path_factory.mktemp("real") / "surveyed.csv"
+    df.to_csv(path, index=False, float_format="%.10e")
+    return path, df, d
+
+
+def test_a_real_road_export_is_accepted_and_its_g_mm_ms_versions_refused(surveyed_drive,
+                                                                       tmp_path):
+    path, df, _ = surveyed_drive
+    dt = float(df["t"].diff().median())
+    old = _old_ratio(df["acc_front"].to_numpy(), df["disp_front"].to_numpy(), dt)
+    assert G_RATIO_BAND[0] < old < G_RATIO_BAND[1]  # the old check called it g
+    read_measurements(path)  # accepted
+    g = df.assign(**{c: df[c] / 9.80665 for c in ("acc_body", "acc_front", "acc_rear")})
+    mm = df.assign(**{c: df[c] * 1000 for c in ("disp_body", "disp_front", "disp_rear")})
+    ms = df.assign(t=df["t"] * 1000)
+    for bad, needle in ((g, "looks like g"), (mm, "mm given"), (ms, "t in ms")):
+        p = _write(tmp_path, bad)
+        with pytest.raises(ValueError, match=re.escape(needle)):
+            read_measurements(p)
+
+
+def test_unit_gain_is_one_in_si_and_scales_with_the_units(surveyed_drive):
+    """Where the check is made, the gain of consistent data is 1 within the noise
+    (the coherent-bin rule), and it scales exactly as the units do."""
+    _, df, d = surveyed_drive
+    dt = float(df["t"].diff().median())
+    clean_acc, clean_disp = d.accelerations[:, 2], d.states[:, 6]
+    assert _acc_disp_ratio(clean_acc, clean_disp, dt) == pytest.approx(1.0, abs=0.02)
+    r = _acc_disp_ratio(df["acc_front"].to_numpy(), df["disp_front"].to_numpy(), dt)
+    assert 0.59 < r < 1.41
+    r_g = _acc_disp_ratio(df["acc_front"].to_numpy() / 9.80665, df["disp_front"].to_numpy(), dt)
+    assert r_g == pytest.approx(r / 9.80665, rel=1e-9)
+
+
+def test_tyre_load_from_accelerations_is_the_simulators_contact_force():
+    """The load each tyre puts on the road, from the four accelerations and the masses
+    only, against the simulator's own contact force (a second computation)."""
+    road = road_for_drive("sorel-surveyed", 140.0, CAR.wheelbase, start=135.0)
+    d = simulate(road, vehicle=CAR, pavement=Pavement(L=140.0), speed=10.0)
+    df = measure(d, list(CHANNELS), noise_pct=0.0)
+    load = tyre_load_fraction(df, CAR)
+    np.testing.assert_allclose(load, d.force / CAR.static_axle_loads(), atol=1e-6)
+    assert tyre_load_fraction(df.drop(columns=["acc_pitch"]), CAR) is None
+
+
+@pytest.fixture(scope="module")
+def belgian_drive(tmp_path_factory):
+    """The car at 25 m/s over the Belgian block laid at 60-70 m in a flat road, with
+    unilateral contact: the wheels leave the road on the blocks."""
+    road = road_for_drive("belgian-block", 140.0, CAR.wheelbase)
+    d = simulate(road, vehicle=CAR, pavement=Pavement(L=140.0), speed=25.0,
+                 contact="unilateral")
+    df = measure(d, list(CHANNELS), noise_pct=5.0, seed=0)
+    path = tmp_path_factory.mktemp("real") / "belgian.csv"
+    df.to_csv(path, index=False, float_format="%.10e")
+    return path, df, d
+
+
+@pytest.mark.ci  # the drive with lift-off takes 10-30 s to simulate
+def test_liftoff_detected_where_the_wheels_flew(belgian_drive):
+    _, df, d = belgian_drive
+    det = liftoff(read_measurements(belgian_drive[0]), CAR)
+    air = d.airborne
+    assert air.mean() > 0.01  # the drive has lift-off
+    assert (air & ~det).sum() <= 0.01 * air.sum()  # >= 99 % of the flight found
+    assert (det & ~air).sum() <= 0.15 * det.sum()  # the rest: the last ms before/after
+    x_front = d.x_wheel[:, 0]
+    assert np.all((x_front[det[:, 0]] > 59.0) & (x_front[det[:, 0]] < 72.0))
+
+
+@pytest.mark.ci
+def test_assess_flags_the_segments_with_liftoff(belgian_drive, capsys, tmp_path):
+    path, _, d = belgian_drive
+    task = task_from_measurements(read_measurements(path), CAR, 25.0)
+    result = assess(task, "mve-nominal")
+    seg = result.segments
+    # the truth: segments where either wheel was off the road over that stretch
+    dx = task.speed * task.dt
+    lag = int(round(CAR.wheelbase / dx))
+    n = result.profile.shape[0]
+    either = d.airborne[:n, 0] | d.airborne[lag:lag + n, 1]
+    xs = result.profile["x"].to_numpy()
+    true_bad = {int(np.floor((x - xs[0]) / 10.0)) for x in xs[either]}
+    flagged = set(np.flatnonzero(seg["confidence"].to_numpy() == "unreliable"))
+    assert flagged == true_bad and {6} <= flagged  # the patch is at 60-70 m
+    assert set(seg["confidence"]) <= {"unreliable", "high"}  # mve-nominal: no bounds
+    assert any("IRI unreliable in" in w for w in result.info["warnings"])
+    assert main(["assess", str(path), "--speed", "25", "--estimator", "mve-nominal",
+                 "--vehicle", str(_toml(tmp_path)), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "unreliable" in out and "wheels left the road" in out
+    summary = pd.read_csv(tmp_path / "o" / "summary.csv").iloc[0]
+    assert summary["unreliable_segments"] == len(flagged) and summary["liftoff_checked"]
+
+
+def _toml(tmp_path):
+    p = tmp_path / "car.toml"
+    p.write_text(CAR.to_toml())
+    return p
+
+
+def test_parameters_on_their_bounds_are_flagged():
+    bounds = {"ks1": (100.0, 200.0), "cs1": (10.0, 20.0), "m1": (1.0, 2.0)}
+    params = {"ks1": 100.0 * (1 + 5e-4), "cs1": 20.0 * (1 - 9e-4), "m1": 1.0 * (1 + 2e-3)}
+    assert on_bounds(params, bounds) == {"ks1": "lower", "cs1": "upper"}
