@@ -317,3 +317,25 @@ def test_u8_report(cache, scenario) -> None:
           f"{est.info['wall_s']:.1f} s")
     assert rmse < 2e-3
     assert all(abs(errs[k]) < 10 for k in ("Mv", "Iv", "ks1", "cs1", "cs2", "ks2"))
+
+
+# --------------------------------------------------------------------------- versions
+@pytest.mark.ci  # one u8 estimate over the committed scenario (~30 s)
+def test_version_1_rows_are_version_2_with_its_options(cache) -> None:
+    """Version 2 adds the adaptive pass and searches the road level up to class E;
+    ``adapt=0, gd0_max=512e-6`` is version 1: the committed version-1 row of the paper
+    world's board is reproduced from it bit for bit."""
+    from pathlib import Path
+
+    from roadbench.bench.scoring import score
+    from roadbench.bench.store import ResultsStore
+
+    board = Path(__file__).parent.parent / "leaderboard" / "runs" / "standard-v1"
+    rows = ResultsStore(board).frame().set_index(["estimator", "scenario"])
+    row = rows.loc[("ekf-augmented", "A-v15-n10-u8-s0")]
+    assert str(row["version"]) == "1" and EKFAugmented.version == "2"
+    task, truth = make_task("A-v15-n10-u8-s0", cache)
+    est = validate_estimate(EKFAugmented(adapt=0, gd0_max=512e-6).estimate(task), task)
+    new = score(task, truth, est)
+    for col in ("nrmse", "rmse_m", "rmse_front_m", "rmse_rear_m", "param_error_pct"):
+        assert float(new[col]) == float(row[col]), col

@@ -335,8 +335,16 @@ def test_committed_rows_reproduce_bit_for_bit(board, scenario, optimiser, tmp_pa
     versioned). Bit-identity holds on the platform that wrote the boards (CI here);
     another CPU or BLAS may differ in the last digits. One optimiser row per board too
     (their objective kernels are the ones most often rewritten for speed)."""
+    from roadbench.bench.plugins import get_estimator
+
     committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
     names = ["mve-nominal", "ekf-augmented"] + ([optimiser] if optimiser else [])
+    # a row of an older version of an estimator is that version's: re-running the current
+    # one gives a new row, not the old one (ekf-augmented version 1's rows are reproduced
+    # by version 2's options in tests/test_ekf.py)
+    names = [n for n in names
+             if str(committed.loc[(n, scenario)]["version"]) == str(get_estimator(n).version)]
+    assert "mve-nominal" in names
     again = run(names, [scenario], tmp_path, jobs=2, progress=False, reference=False,
                 oracle=False).results.set_index(["estimator", "scenario"])
     for name in names:

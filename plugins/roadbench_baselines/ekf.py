@@ -22,7 +22,7 @@ Continuous model, with ``xi = [x, u]``::
   line of ~400 states), and so does this one.
 - Road level: the estimator is not told the class. ``G_d(n0)`` is the maximum of the
   innovations' likelihood of the linear Kalman filter with the nominal vehicle
-  (:func:`ml_road_level`, searched within classes A–C), times ``road_margin`` = 4 (one
+  (:func:`ml_road_level`, searched within classes A–E), times ``road_margin`` = 4 (one
   ISO class) for the EKF: while the parameters are still wrong, the road state must also
   absorb the model error. The margin was chosen on held-out seeds (s3–s5, classes A–C,
   5–25 m/s), not on the reported ones: on seven u8 cases there it cut the mean absolute
@@ -30,6 +30,15 @@ Continuous model, with ``xi = [x, u]``::
   A-v15-n10-u8-s0..s2 the two are about equal (9 % and 8 %; the tyre stiffnesses err to
   opposite sides, the margin-1 profile is better, 4.0e-4 against 6.9e-4 m). ``gd0`` fixes
   the level instead.
+- Non-stationary roads (version 2): one level for the whole record is wrong where the
+  roughness changes along the road (a rough patch in a smooth road: the level fitted to
+  the mean lets the flat part absorb model error as invented road, and the patch starves).
+  An adaptive pass follows: the road's intensity along the record is estimated from the
+  first pass's smoothed road input (:func:`local_road_intensity`: its mean square
+  increment over 1 m, times the margin, within the A–E range), and the EKF is run again
+  from the nominal prior with that time-varying intensity (the Van Loan integral is
+  linear in it). The levels adapt from the data in both directions; nothing about the
+  class is told.
 - Parameters: a random walk on ``theta`` with intensity ``q_theta`` = 1.5e-4 /s: a 2 % drift
   over the 2.7 s window at 15 m/s. The parameters are constant in truth; the drift only
   keeps the covariance from collapsing (0 moved the estimates by < 0.3 % on a test). Prior:
@@ -112,8 +121,12 @@ Q_X = 1e-14
 #: Prior std of the road input at the window start around the axle displacement, m.
 U0_STD = 2e-3
 #: Search range of the road level G_d(n0) (m³): below class A's geometric mean / 8 up to
-#: class C's upper limit.
-GD0_MIN, GD0_MAX = 2e-6, 512e-6
+#: class E's upper limit (8192e-6, ``ISO8608_BOUNDS["E"]``; version 1 stopped at C's).
+GD0_MIN, GD0_MAX = 2e-6, 8192e-6
+#: Adaptive passes (version 2): the road's intensity re-estimated along the record.
+ADAPT_PASSES = 1
+#: Distance (m) over which the local road intensity is averaged in an adaptive pass.
+ADAPT_WINDOW_M = 1.0
 #: Factor on the maximum-likelihood road level used for the road's process noise.
 ROAD_MARGIN = 4.0
 
@@ -290,7 +303,7 @@ def ekf_pass(
     z0: np.ndarray,
     p0: np.ndarray,
     r: np.ndarray,
-    q_u: float,
+    q_u: float | np.ndarray,
     q_theta: float,
     q_x: float = Q_X,
     theta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
@@ -301,7 +314,10 @@ def ekf_pass(
     ``p_fixed``: the 12 parameters at ``theta = 0`` (nominal for the unknowns, the known
     values otherwise); ``unknown_idx``: positions of the unknowns in ``PARAMETER_NAMES``;
     ``z0``, ``p0``: prior of ``z`` before ``y[0]``; ``r``: measurement covariance (m, m);
-    ``q_u`` (m²/s), ``q_theta`` (1/s), ``q_x`` ((m/s)²/s): process-noise intensities.
+    ``q_u`` (m²/s), ``q_theta`` (1/s), ``q_x`` ((m/s)²/s): process-noise intensities;
+    ``q_u`` may vary along the record, an array (N,) or (N, 2) [front, rear], the
+    intensity of step ``k -> k + 1`` (the Van Loan integral is linear in the intensities:
+    one integral per noise source at the pass's starting parameters, combined per step).
     """
     import scipy.linalg
     y = np.asarray(y, float)
@@ -324,12 +340,24 @@ def ekf_pass(
     z = np.array(z0, float)
     p = np.array(p0, float)
     m, dm = model(z[_NXI:])
+    q_u = np.asarray(q_u, float)
+    varying = q_u.ndim > 0
+    if varying:
+        q_u = np.broadcast_to(q_u.reshape(nsteps, -1), (nsteps, 2))
     qc = np.zeros((_NXI, _NXI))
     qc[:4, :4] = np.eye(4) * q_x
-    qc[8, 8] = qc[9, 9] = q_u
     q = np.zeros((nz, nz))
-    q[:_NXI, :_NXI] = van_loan_q(m, qc, dt)
     q[_NXI:, _NXI:] = np.eye(n_k) * q_theta * dt
+    if varying:
+        q_vehicle = van_loan_q(m, qc, dt)
+        unit = []
+        for j in (8, 9):
+            qj = np.zeros((_NXI, _NXI))
+            qj[j, j] = 1.0
+            unit.append(van_loan_q(m, qj, dt))
+    else:
+        qc[8, 8] = qc[9, 9] = q_u
+        q[:_NXI, :_NXI] = van_loan_q(m, qc, dt)
     eye = np.eye(nz)
     f = np.eye(nz)
     h = np.zeros((n_meas, nz))
@@ -376,6 +404,8 @@ def ekf_pass(
                 f[:] = scipy.linalg.expm(m * dt)
             xi_next = f @ z
         z = np.concatenate([xi_next, z[_NXI:]])
+        if varying:
+            q[:_NXI, :_NXI] = q_vehicle + q_u[k, 0] * unit[0] + q_u[k, 1] * unit[1]
         fp = f @ p
         p_next = fp @ f.T + q
         p = 0.5 * (p_next + p_next.T)
@@ -433,6 +463,32 @@ def ml_road_level(
     return float(ISO8608_GD0["B"] * 2.0**j), len(cache)
 
 
+def local_road_intensity(u: np.ndarray, dt: float, speed: float, window_m: float,
+                         margin: float, gd0_max: float = GD0_MAX) -> np.ndarray:
+    """Random-walk intensity of the road input along the record, (N, 2) m²/s.
+
+    From a smoothed road input ``u`` (N, 2) m: the mean square increment per second,
+    ``(u[k+1] - u[k])² / dt``, averaged over ``window_m`` metres centred on each step (the
+    road's local level; a stationary ISO road gives its ``road_intensity`` in
+    expectation), times ``margin`` (the smoother shrinks the increments, and while the
+    parameters are wrong the road must absorb the model error), kept within the
+    intensities of ``GD0_MIN`` and ``gd0_max``. The last step repeats the one before.
+    """
+    import scipy.ndimage
+
+    inc = np.diff(np.asarray(u, float), axis=0) ** 2 / dt
+    n = max(1, int(round(window_m / (speed * dt))))
+    local = scipy.ndimage.uniform_filter1d(inc, size=n, axis=0, mode="nearest")
+    local = np.vstack([local, local[-1:]]) * margin
+    return np.clip(local, road_intensity(GD0_MIN, speed), road_intensity(gd0_max, speed))
+
+
+def _quantiles(q: np.ndarray, speed: float) -> list[float]:
+    """5 %, 50 % and 95 % quantiles of a local intensity as G_d(n0) levels (m³)."""
+    unit = road_intensity(1.0, speed)
+    return [float(v) for v in np.quantile(q, [0.05, 0.5, 0.95]) / unit]
+
+
 # ----------------------------------------------------------------------------- estimator
 class EKFAugmented(roadbench.Estimator):
     """Augmented-state EKF (states + random-walk road + log-parameters) with an
@@ -442,11 +498,16 @@ class EKFAugmented(roadbench.Estimator):
     default: the maximum-likelihood level times ``road_margin``), ``road_margin`` (default
     4, one ISO class), ``passes`` (EKF passes, global iterations; default 1),
     ``q_theta`` (1/s), ``theta_sigma`` (prior std of log(p/nominal)), ``smooth`` (RTS
-    smoother on the last pass, default True).
+    smoother on the last pass, default True), ``adapt`` (adaptive passes, default 1;
+    0 keeps one road level for the whole record), ``adapt_window_m`` (default 1 m),
+    ``gd0_max`` (top of the road-level search, m³; default class E's upper limit;
+    ``adapt=0, gd0_max=512e-6`` is version 1 exactly).
     """
 
     name = "ekf-augmented"
-    version = "1"
+    #: "2": road level searched over classes A-E (was A-C) and one adaptive pass with the
+    #: road's intensity estimated along the record (``local_road_intensity``).
+    version = "2"
     description = (
         "conventional baseline: EKF on states + random-walk road + log-parameters "
         "(exact Jacobians), RTS-smoothed profile"
@@ -462,6 +523,13 @@ class EKFAugmented(roadbench.Estimator):
         q_theta = float(opts.get("q_theta", Q_THETA))
         sigma = float(opts.get("theta_sigma", THETA_SIGMA))
         smooth = bool(opts.get("smooth", True))
+        adapt = int(opts.get("adapt", ADAPT_PASSES))
+        window_m = float(opts.get("adapt_window_m", ADAPT_WINDOW_M))
+        gd0_max = float(opts.get("gd0_max", GD0_MAX))
+        adapt_margin = float(opts.get("adapt_margin", margin))
+        adapt_max = float(opts.get("adapt_gd0_max", gd0_max))
+        if adapt < 0:
+            raise ValueError(f"adapt must be >= 0, got {adapt}")
         if passes < 1:
             raise ValueError(f"passes must be >= 1, got {passes}")
 
@@ -489,18 +557,32 @@ class EKFAugmented(roadbench.Estimator):
         evaluations = 0
         if gd0 is None:
             gd0_ml, evaluations = ml_road_level(
-                y, task.dt, task.speed, channels, p_fixed, z0[:_NXI], p0[:_NXI, :_NXI], r
+                y, task.dt, task.speed, channels, p_fixed, z0[:_NXI], p0[:_NXI, :_NXI], r,
+                bounds=(GD0_MIN, gd0_max),
             )
             gd0 = gd0_ml * margin
         q_u = road_intensity(float(gd0), task.speed)
 
         theta = np.zeros(n_k)
-        history, nll = [], []
+        history, nll, levels = [], [], []
         for i in range(passes):
             z0[_NXI:] = theta  # global iteration: re-centre the parameter prior
             res = ekf_pass(
                 y, task.dt, channels, p_fixed, unknown_idx, z0, p0, r, q_u=q_u,
-                q_theta=q_theta, theta_bounds=(lo, hi), smooth=smooth and i == passes - 1,
+                q_theta=q_theta, theta_bounds=(lo, hi),
+                smooth=(smooth and i == passes - 1) or adapt > 0,
+            )
+            theta = res.z_filt[-1, _NXI:].copy()
+            history.append([float(v) for v in np.exp(theta)])
+            nll.append(res.nll)
+        for _ in range(adapt):  # the road's intensity where it is, from the nominal prior
+            q_local = local_road_intensity(res.z_smooth[:, 8:10], task.dt, task.speed,
+                                           window_m, adapt_margin, adapt_max)
+            levels.append(_quantiles(q_local, task.speed))
+            z0[_NXI:] = 0.0
+            res = ekf_pass(
+                y, task.dt, channels, p_fixed, unknown_idx, z0, p0, r, q_u=q_local,
+                q_theta=q_theta, theta_bounds=(lo, hi), smooth=True,
             )
             theta = res.z_filt[-1, _NXI:].copy()
             history.append([float(v) for v in np.exp(theta)])
@@ -512,6 +594,8 @@ class EKFAugmented(roadbench.Estimator):
             "gd0": float(gd0),
             "gd0_evaluations": evaluations,
             "q_u": q_u,
+            "adapt": adapt,
+            "local_gd0_quantiles": levels,
             "q_theta": q_theta,
             "nll": nll,
             "factor_history": history,
