@@ -51,6 +51,7 @@ from roadbench.bench.worker import (
     check_sandbox,
     run_isolated,
 )
+from roadbench.physics.road import ISO8608_GD0
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.secret import SecretKey
@@ -113,8 +114,11 @@ _CONFIG_FIELDS = ("length", "window", "dt", "channels", "n_modes", "tol", "unkno
 def scenario_config(scenario: Scenario) -> str | None:
     """Canonical JSON of the configuration fields that differ from the defaults of a
     scenario with the same id, or None if there are none (part of a row's key)."""
-    default = Scenario(scenario.road_class, scenario.speed, scenario.noise_pct,
-                       scenario.n_unknowns, scenario.seed)
+    if str(scenario.road_class) in ISO8608_GD0:
+        default = Scenario(scenario.road_class, scenario.speed, scenario.noise_pct,
+                           scenario.n_unknowns, scenario.seed)
+    else:  # a measured road exists in world 3 only: the defaults of its own id
+        default = Scenario.parse(scenario.id)
     diff = {f: getattr(scenario, f) for f in _CONFIG_FIELDS
             if getattr(scenario, f) != getattr(default, f)}
     return json.dumps(diff, sort_keys=True, separators=(",", ":")) if diff else None
