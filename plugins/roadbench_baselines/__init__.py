@@ -35,3 +35,6 @@ def register_estimators(register):
         pass
     else:
         register(EKFAugmented)
+    from roadbench_baselines.spectral import WhittleRTS
+
+    register(WhittleRTS)
