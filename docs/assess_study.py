@@ -5,14 +5,17 @@ Run: python docs/assess_study.py [--reference DIR] [--out DIR]
 
 Every shipped measured profile (``roadbench profiles``) is driven by the paper's vehicle
 and the fleet car at 10 and 25 m/s with unilateral tyre contact (wheels may leave the
-road); the long road in four 140 m pieces, each patch laid in a flat road. Each drive is
-exported as ``roadbench simulate --export-csv`` does (all eight channels, 5 % noise,
-seed 0) and read back by ``roadbench.assess.read_measurements`` (a refusal of one of these
-is a false refusal); the same file with accelerations in g, displacements in mm and time
-in ms must be refused. Lift-off detected from the measurements is compared with the
-drive's true contact, and ``assess`` (``mve-nominal``: the vehicle is known, so the
-profile's error is the method's, not the parameters') reports per-segment IRI against
-the IRI of the true profile.
+road); the long road in four 140 m pieces, each patch laid in a flat road. Each drive
+goes through the command line as a user's would: the road written as an x, z CSV and the
+vehicle as TOML, ``roadbench simulate --profile ROAD --vehicle V --contact unilateral
+--noise-pct 5 --seed 0 --export-csv DRIVE.csv --out DRIVE.npz`` (all eight channels), then
+``roadbench assess DRIVE.csv --speed S --vehicle V --estimator mve-nominal`` (a refusal of
+one of these is a false refusal; ``mve-nominal``: the vehicle is known, so the profile's
+error is the method's, not the parameters'); the same file with accelerations in g,
+displacements in mm and time in ms must be refused (exit code 2, one line). Lift-off
+detected from the measurements is compared with the drive's true contact (in the .npz),
+and the per-segment IRI that ``assess`` reports with the IRI of the true profile, by
+``roadbench.condition.iri`` and by the external reference.
 
 ``--reference DIR``: the ``python/`` folder of a checkout of michalsorel/iri (MIT; not
 part of roadbench): its ``iri()`` gives the external IRI reference of the true profiles.
@@ -30,9 +33,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from roadbench.assess import assess, liftoff, read_measurements, task_from_measurements
+from roadbench.assess import liftoff, read_measurements, task_from_measurements
 from roadbench.bench.scoring import combined_profile
 from roadbench.condition.iri import iri, iri_segments
+from roadbench.physics.drive import Drive
 from roadbench.physics.fleet import FLEET
 from roadbench.physics.measured import (
     MEASURED,
@@ -41,10 +45,6 @@ from roadbench.physics.measured import (
     measured_profile,
     road_for_drive,
 )
-from roadbench.physics.pavement import Pavement
-from roadbench.physics.sensors import measure
-from roadbench.physics.simulator import simulate
-from roadbench.physics.vehicle import CHANNELS
 
 L = 140.0
 SPEEDS = (10.0, 25.0)
@@ -79,6 +79,21 @@ def reference_iri(folder: str | None):
     return run
 
 
+def roadbench_cli(argv: list[str]) -> tuple[int, str]:
+    """``roadbench ARGV`` in this process: (exit code, what it wrote to stderr)."""
+    import contextlib
+    import io
+
+    from roadbench.cli import main as cli_main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = cli_main(argv)
+    return rc, err.getvalue()
+
+
 def drives():
     """(label, profile name, vehicle name, speed, road) of every drive."""
     for name in measured_names():
@@ -96,6 +111,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reference", default=None)
     ap.add_argument("--out", default=None, help="write the tables as CSV here")
+    ap.add_argument("--only", default="", help="only the drives whose label contains this")
     args = ap.parse_args()
     ref = reference_iri(args.reference)
     tmp = Path(tempfile.mkdtemp(prefix="assess_study_"))
@@ -123,20 +139,28 @@ def main() -> None:
 
     rows, segs = [], []
     for label, _name, veh, speed, road in drives():
+        if args.only not in label:
+            continue
         v = FLEET[veh].vehicle
-        d = simulate(road, vehicle=v, pavement=Pavement(L=L), speed=speed,
-                     contact="unilateral")
-        df = measure(d, list(CHANNELS), noise_pct=5.0, seed=0)
-        path = tmp / "drive.csv"
-        df.to_csv(path, index=False, float_format="%.10e")
+        road_csv, veh_toml = tmp / "road.csv", tmp / "vehicle.toml"
+        export, saved = tmp / "drive.csv", tmp / "drive.npz"
+        road.to_csv(road_csv)
+        veh_toml.write_text(v.to_toml())
+        common = ["--speed", f"{speed:g}", "--vehicle", str(veh_toml)]
+        rc, _ = roadbench_cli(["simulate", "--profile", str(road_csv), "--length", f"{L:g}",
+                               "--contact", "unilateral", "--noise-pct", "5", "--seed", "0",
+                               "--export-csv", str(export), "--out", str(saved), *common])
+        if rc != 0:
+            raise SystemExit(f"{label}: roadbench simulate failed ({rc})")
+        d = Drive.load(saved)
+        df = pd.read_csv(export)
         row = {"drive": label, "true_airborne_pct": 100 * d.liftoff_fraction}
-        try:
-            meas = read_measurements(path)
-            row["accepted"] = True
-        except ValueError as exc:
-            row["accepted"], meas = False, None
-            row["refusal"] = str(exc)
-        refused = {}
+        out = tmp / "assessed"
+        rc, err = roadbench_cli(["assess", str(export), "--estimator", "mve-nominal",
+                                 "--segment", f"{SEGMENT:g}", "--out", str(out), *common])
+        row["accepted"] = rc == 0
+        if rc != 0:
+            row["refusal"] = err.strip()
         for kind, change in (("g", lambda f: f.assign(**{c: f[c] / 9.80665 for c in
                                                          ("acc_body", "acc_front",
                                                           "acc_rear")})),
@@ -146,27 +170,29 @@ def main() -> None:
                              ("ms", lambda f: f.assign(t=f["t"] * 1000))):
             bad = tmp / f"bad_{kind}.csv"
             change(df).to_csv(bad, index=False, float_format="%.10e")
-            try:
-                read_measurements(bad)
-                refused[kind] = False
-            except ValueError:
-                refused[kind] = True
-        row.update({f"refused_{k}": r for k, r in refused.items()})
-        if meas is not None:
+            rc_bad, err_bad = roadbench_cli(["assess", str(bad), "--estimator", "mve-nominal",
+                                             "--out", str(tmp / "bad"), *common])
+            row[f"refused_{kind}"] = rc_bad == 2 and err_bad.count("\n") == 1
+        if row["accepted"]:
+            meas = read_measurements(export)
             det = liftoff(meas, v)
             air = d.airborne
             row["detected_airborne_pct"] = 100 * det.mean()
             row["missed_pct_of_true"] = (100 * (air & ~det).sum() / air.sum()
                                          if air.any() else 0.0)
+            res = pd.read_csv(out / "iri_segments.csv")
+            summary = pd.read_csv(out / "summary.csv").iloc[0]
             task = task_from_measurements(meas, v, speed)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                res = assess(task, "mve-nominal", segment=SEGMENT)
             zt, dx = combined_profile(d.roughness, task)
             zt = zt - zt.mean()
             true = iri_segments(zt, dx, SEGMENT, x_start=float(task.x[0]))
             refs = ref(dx * np.arange(zt.size), zt, SEGMENT) if ref is not None else None
-            for j, r in res.segments.iterrows():
+            # the segments where a wheel truly left the road (the profile's samples of
+            # either wheel, as assess counts them)
+            x_true = float(task.x[0]) + dx * np.arange(zt.size)
+            air_x = np.interp(x_true, task.x, air.any(axis=1).astype(float)) > 0
+            for j, r in res.iterrows():
+                inside = (x_true >= r["start_m"]) & (x_true < r["end_m"])
                 segs.append({
                     "drive": label, "start_m": r["start_m"], "end_m": r["end_m"],
                     "iri_true": true["iri_m_per_km"].iloc[j],
@@ -174,23 +200,31 @@ def main() -> None:
                                       else np.nan),
                     "iri_assessed": r["iri_m_per_km"],
                     "airborne_pct": r["airborne_pct"], "confidence": r["confidence"],
+                    "truly_airborne": bool(air_x[inside].any()),
                 })
-            row["iri_true"], row["iri_assessed"] = iri(zt, dx), res.iri
+            row["iri_true"], row["iri_assessed"] = iri(zt, dx), float(summary["iri_m_per_km"])
         rows.append(row)
         print(f"{label}: {row}", file=sys.stderr, flush=True)
 
     runs = pd.DataFrame(rows)
     seg = pd.DataFrame(segs)
     seg["error_pct"] = 100 * (seg["iri_assessed"] / seg["iri_true"] - 1)
+    seg["error_ref_pct"] = 100 * (seg["iri_assessed"] / seg["iri_reference"] - 1)
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
         runs.to_csv(Path(args.out) / "assess_runs.csv", index=False)
         seg.to_csv(Path(args.out) / "assess_segments.csv", index=False)
     print(f"\n## Unit checks and lift-off on {len(runs)} exported drives\n")
-    print(f"- exports accepted: {int(runs['accepted'].sum())} of {len(runs)}")
+    print(f"- exports accepted by `roadbench assess`: {int(runs['accepted'].sum())} of "
+          f"{len(runs)}")
     for k in ("g", "mm", "ms"):
-        print(f"- the same files in {k} refused: {int(runs[f'refused_{k}'].sum())} of "
-              f"{len(runs)}")
+        print(f"- the same files in {k} refused (exit 2, one line): "
+              f"{int(runs[f'refused_{k}'].sum())} of {len(runs)}")
+    flew = seg["truly_airborne"]
+    flagged = seg["confidence"] == "unreliable"
+    print(f"- segments where a wheel truly left the road: {int(flew.sum())}, flagged "
+          f"unreliable: {int((flew & flagged).sum())}; flagged without true lift-off: "
+          f"{int((~flew & flagged).sum())} of {int((~flew).sum())}")
     print("\n| drive | wheels off the road, true (%) | detected (%) | true flight missed (%) "
           "| IRI true (m/km) | IRI assessed |")
     print("|---|---|---|---|---|---|")
@@ -199,26 +233,36 @@ def main() -> None:
               f"{r.get('detected_airborne_pct', np.nan):.2f} | "
               f"{r.get('missed_pct_of_true', np.nan):.1f} | {r.get('iri_true', np.nan):.3f} | "
               f"{r.get('iri_assessed', np.nan):.3f} |")
-    print("\n## Per-segment IRI error by confidence\n")
+    if ref is not None:
+        dev = (seg["iri_true"] / seg["iri_reference"] - 1).abs()
+        print(f"\nroadbench.condition.iri against the reference on the {dev.notna().sum()} "
+              f"true-profile segments: max |difference| {100 * dev.max():.2g} %, median "
+              f"{100 * dev.median():.2g} %")
+    col = "error_ref_pct" if ref is not None else "error_pct"
+    print(f"\n## Per-segment IRI error by confidence (assessed against the IRI of the true "
+          f"profile by {'the reference' if ref is not None else 'roadbench'})\n")
     print("| confidence | segments | median abs. error (%) | 90th percentile (%) | "
           "max (%) |")
     print("|---|---|---|---|---|")
     for c, g in seg.groupby("confidence"):
-        e = g["error_pct"].abs()
+        e = g[col].abs()
         print(f"| {c} | {len(g)} | {e.median():.1f} | {e.quantile(0.9):.1f} | {e.max():.1f} |")
-    if ref is not None:
-        dev = (seg["iri_true"] / seg["iri_reference"] - 1).abs()
-        print(f"\nroadbench.condition.iri against the reference on the {dev.notna().sum()} "
-              f"true-profile segments: max |difference| {100 * dev.max():.2f} %, median "
-              f"{100 * dev.median():.3f} %")
-    print("\n## Segments with lift-off\n")
+    print("\n## Per-segment IRI error by drive (high-confidence segments)\n")
+    print("| drive | segments | IRI reference, median (m/km) | median abs. error (%) | "
+          "max (%) |")
+    print("|---|---|---|---|---|")
+    for d, g in seg[seg["confidence"] == "high"].groupby("drive", sort=False):
+        e = g[col].abs()
+        print(f"| {d} | {len(g)} | {g['iri_reference'].median():.2f} | {e.median():.1f} | "
+              f"{e.max():.1f} |")
+    print("\n## Segments flagged or with lift-off\n")
     print("| drive | segment (m) | IRI true | reference | assessed | error (%) | "
-          "airborne (%) |")
-    print("|---|---|---|---|---|---|---|")
-    for _, r in seg[seg["confidence"] == "unreliable"].iterrows():
+          "airborne, detected (%) | confidence |")
+    print("|---|---|---|---|---|---|---|---|")
+    for _, r in seg[flagged | flew].iterrows():
         print(f"| {r['drive']} | {r['start_m']:.0f}-{r['end_m']:.0f} | {r['iri_true']:.2f} | "
-              f"{r['iri_reference']:.2f} | {r['iri_assessed']:.2f} | {r['error_pct']:+.0f} | "
-              f"{r['airborne_pct']:.1f} |")
+              f"{r['iri_reference']:.2f} | {r['iri_assessed']:.2f} | {r[col]:+.0f} | "
+              f"{r['airborne_pct']:.1f} | {r['confidence']} |")
 
 
 if __name__ == "__main__":

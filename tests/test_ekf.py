@@ -324,9 +324,13 @@ def test_u8_report(cache, scenario) -> None:
 def test_version_1_rows_are_version_2_with_its_options(cache) -> None:
     """Version 2 adds the adaptive pass and searches the road level up to class E;
     ``adapt=0, gd0_max=512e-6`` is version 1: the committed version-1 row of the paper
-    world's board is reproduced from it bit for bit."""
+    world's board is reproduced from it, bit for bit in the environment it was recorded
+    in, to ``reproducibility.RTOL`` elsewhere."""
     from pathlib import Path
 
+    import reproducibility as rep
+
+    from roadbench._environment import parse
     from roadbench.bench.scoring import score
     from roadbench.bench.store import ResultsStore
 
@@ -337,5 +341,52 @@ def test_version_1_rows_are_version_2_with_its_options(cache) -> None:
     task, truth = make_task("A-v15-n10-u8-s0", cache)
     est = validate_estimate(EKFAugmented(adapt=0, gd0_max=512e-6).estimate(task), task)
     new = score(task, truth, est)
+    exact, _why = rep.bit_for_bit(parse(row.get("environment")))
     for col in ("nrmse", "rmse_m", "rmse_front_m", "rmse_rear_m", "param_error_pct"):
-        assert float(new[col]) == float(row[col]), col
+        if exact:
+            assert float(new[col]) == float(row[col]), col
+        else:
+            assert float(new[col]) == pytest.approx(float(row[col]), rel=rep.RTOL), col
+
+
+# ------------------------------------------------------------------ non-stationary roads
+def _nrmse(est: np.ndarray, true: np.ndarray) -> float:
+    e = (est - est.mean(axis=0)) - (true - true.mean(axis=0))
+    t = true - true.mean(axis=0)
+    return float(np.mean(np.sqrt((e**2).mean(axis=0))) / np.mean(np.sqrt((t**2).mean(axis=0))))
+
+
+@pytest.mark.ci  # a 30 m drive and three estimates (~3 min on a busy machine)
+def test_on_a_patch_in_a_flat_road_no_worse_than_the_nominal_vehicle() -> None:
+    """The Belgian-block scan (OpenCRG's, 10 m) laid in a flat 30 m road, driven by the
+    worn vehicle of A-v10-n5-u8-s0 at 10 m/s, every channel at 5 %, eight unknowns:
+    version 2's profile is no worse than ``mve-nominal``'s (the nominal vehicle, known
+    to within its wear) and better than version 1's (one level for the whole record,
+    A-C), the nRMSE against the simulated road under each wheel."""
+    from roadbench.assess import task_from_measurements
+    from roadbench.bench.plugins import get_estimator
+    from roadbench.physics.measured import lay_in_flat, measured_profile
+    from roadbench.physics.pavement import Pavement
+    from roadbench.physics.road import RoadProfile
+    from roadbench.physics.sensors import measure
+    from roadbench.physics.simulator import simulate
+    from roadbench.physics.vehicle import CHANNELS
+    from roadbench.scenarios.scenario import Scenario
+
+    nominal = HalfCar.nominal()
+    truth = Scenario.parse("A-v10-n5-u8-s0").true_vehicle()
+    wb, length, speed = nominal.wheelbase, 30.0, 10.0
+    laid = lay_in_flat(measured_profile("belgian-block"), length + wb, 12.0 + wb, 0.005)
+    drive = simulate(RoadProfile(laid.x - wb, laid.z, label="belgian-block"), vehicle=truth,
+                     pavement=Pavement(L=length), speed=speed, coupled=False)
+    task = task_from_measurements(measure(drive, list(CHANNELS), noise_pct=5.0, seed=0),
+                                  nominal, speed)
+    v2 = validate_estimate(EKFAugmented().estimate(task), task)
+    v1 = EKFAugmented(adapt=0, gd0_max=512e-6).estimate(task)
+    mve = get_estimator("mve-nominal").cls().estimate(task)
+    err = {k: _nrmse(np.asarray(e.profile), drive.roughness)
+           for k, e in (("v2", v2), ("v1", v1), ("mve-nominal", mve))}
+    print(err, v2.info["local_gd0_quantiles"], v2.info["kept"])
+    assert v2.info["nonstationary"]
+    assert err["v2"] <= err["mve-nominal"]
+    assert err["v2"] < 0.5 * err["v1"]

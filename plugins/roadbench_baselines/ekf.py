@@ -34,11 +34,20 @@ Continuous model, with ``xi = [x, u]``::
   roughness changes along the road (a rough patch in a smooth road: the level fitted to
   the mean lets the flat part absorb model error as invented road, and the patch starves).
   An adaptive pass follows: the road's intensity along the record is estimated from the
-  first pass's smoothed road input (:func:`local_road_intensity`: its mean square
-  increment over 1 m, times the margin, within the A–E range), and the EKF is run again
+  smoothed road input of the nominal vehicle's linear smoother (:func:`local_road_intensity`:
+  its mean square increment over 1 m, times the margin, within the A–E range;
+  ``adapt_source="ekf"`` takes the first EKF pass's instead), and the EKF is run again
   from the nominal prior with that time-varying intensity (the Van Loan integral is
   linear in it). The levels adapt from the data in both directions; nothing about the
-  class is told.
+  class is told. Where the local level's 95 % quantile exceeds 4 × its 5 % one (a patch
+  in a smooth road: 7.7 on the Belgian block below; 1.5 on A-v15-n10-u8-s0) the
+  parameters' prior std is cut to 0.07 (a third): there the road state and the tyre
+  stiffnesses trade against each other in the rough part, and the wide prior let them run
+  to their bounds. Last, a guard: the nominal vehicle's smoother under
+  the same road model is kept instead if its innovations' likelihood is at least as high.
+  Measured on the Belgian-block patch (``tests/test_ekf.py``, 30 m road, 10 m/s, 5 %,
+  worn vehicle of A-v10-n5-u8-s0): nRMSE 0.44 (version 1), 0.26 (EKF-sourced levels),
+  0.19 (nominal-sourced), 0.10 (with the cut prior) against ``mve-nominal``'s 0.13.
 - Parameters: a random walk on ``theta`` with intensity ``q_theta`` = 1.5e-4 /s: a 2 % drift
   over the 2.7 s window at 15 m/s. The parameters are constant in truth; the drift only
   keeps the covariance from collapsing (0 moved the estimates by < 0.3 % on a test). Prior:
@@ -129,6 +138,11 @@ ADAPT_PASSES = 1
 ADAPT_WINDOW_M = 1.0
 #: Factor on the maximum-likelihood road level used for the road's process noise.
 ROAD_MARGIN = 4.0
+#: A road is non-stationary when the 95 % quantile of its local level (adaptive pass) is
+#: above this many times the 5 % one.
+NONSTATIONARY_RATIO = 4.0
+#: Prior std of log(p/nominal) on a non-stationary road (a third of ``THETA_SIGMA``).
+THETA_SIGMA_NONSTATIONARY = 0.07
 
 
 # ----------------------------------------------------------------------------- model
@@ -308,6 +322,7 @@ def ekf_pass(
     q_x: float = Q_X,
     theta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
     smooth: bool = False,
+    learn: np.ndarray | None = None,
 ) -> EKFResult:
     """One forward EKF pass over ``y`` (N, m) (and an extended RTS smoother if ``smooth``).
 
@@ -318,6 +333,9 @@ def ekf_pass(
     ``q_u`` may vary along the record, an array (N,) or (N, 2) [front, rear], the
     intensity of step ``k -> k + 1`` (the Van Loan integral is linear in the intensities:
     one integral per noise source at the pass's starting parameters, combined per step).
+    ``learn`` (N,) bool: where False the parameters are not updated by ``y[k]`` (their
+    gain rows are zero, a Schmidt "consider" update; the Joseph form keeps the covariance
+    that of the gain used).
     """
     import scipy.linalg
     y = np.asarray(y, float)
@@ -383,6 +401,8 @@ def ekf_pass(
         chol = np.linalg.cholesky(s)  # raises LinAlgError if S is not positive definite
         s_inv = np.linalg.inv(s)
         gain = pht @ s_inv
+        if learn is not None and n_k and not learn[k]:
+            gain[_NXI:] = 0.0
         z = z + gain @ innov
         ikh = eye - gain @ h
         p = ikh @ p @ ikh.T + gain @ r @ gain.T
@@ -500,6 +520,10 @@ class EKFAugmented(roadbench.Estimator):
     ``q_theta`` (1/s), ``theta_sigma`` (prior std of log(p/nominal)), ``smooth`` (RTS
     smoother on the last pass, default True), ``adapt`` (adaptive passes, default 1;
     0 keeps one road level for the whole record), ``adapt_window_m`` (default 1 m),
+    ``adapt_source`` (``"nominal"`` or ``"ekf"``), ``nonstationary_ratio`` (4),
+    ``theta_sigma_nonstationary`` (0.07), ``guard`` (default: with ``adapt``),
+    ``learn_gate`` (0: off; learn the parameters only where the local level is at most
+    this many times its median),
     ``gd0_max`` (top of the road-level search, m³; default class E's upper limit;
     ``adapt=0, gd0_max=512e-6`` is version 1 exactly).
     """
@@ -570,23 +594,53 @@ class EKFAugmented(roadbench.Estimator):
             res = ekf_pass(
                 y, task.dt, channels, p_fixed, unknown_idx, z0, p0, r, q_u=q_u,
                 q_theta=q_theta, theta_bounds=(lo, hi),
-                smooth=(smooth and i == passes - 1) or adapt > 0,
+                smooth=i == passes - 1 and (smooth or adapt > 0),
             )
             theta = res.z_filt[-1, _NXI:].copy()
             history.append([float(v) for v in np.exp(theta)])
             nll.append(res.nll)
+        source = str(opts.get("adapt_source", "nominal"))
+        if source not in ("nominal", "ekf"):
+            raise ValueError(f"adapt_source must be 'nominal' or 'ekf', got {source!r}")
+        gate = float(opts.get("learn_gate", 0.0))
+        ratio = float(opts.get("nonstationary_ratio", NONSTATIONARY_RATIO))
+        sigma_ns = float(opts.get("theta_sigma_nonstationary", THETA_SIGMA_NONSTATIONARY))
+        u_src = res.z_smooth[:, 8:10] if adapt else None
+        if adapt and source == "nominal":
+            u_src = ekf_pass(y, task.dt, channels, p_fixed, np.array([], int), z0[:_NXI],
+                             p0[:_NXI, :_NXI], r, q_u, 0.0, smooth=True).z_smooth[:, 8:10]
+        nonstationary = False
         for _ in range(adapt):  # the road's intensity where it is, from the nominal prior
-            q_local = local_road_intensity(res.z_smooth[:, 8:10], task.dt, task.speed,
+            q_local = local_road_intensity(u_src, task.dt, task.speed,
                                            window_m, adapt_margin, adapt_max)
             levels.append(_quantiles(q_local, task.speed))
+            if levels[-1][2] > ratio * levels[-1][0]:  # rough here, smooth there
+                nonstationary = True
+                p0[_NXI:, _NXI:] = np.eye(n_k) * min(sigma, sigma_ns) ** 2
+            learn = None
+            if gate > 0:
+                qm = q_local.max(axis=1)
+                learn = qm <= gate * np.median(qm)
             z0[_NXI:] = 0.0
             res = ekf_pass(
                 y, task.dt, channels, p_fixed, unknown_idx, z0, p0, r, q_u=q_local,
-                q_theta=q_theta, theta_bounds=(lo, hi), smooth=True,
+                q_theta=q_theta, theta_bounds=(lo, hi), smooth=True, learn=learn,
             )
+            u_src = res.z_smooth[:, 8:10]
             theta = res.z_filt[-1, _NXI:].copy()
             history.append([float(v) for v in np.exp(theta)])
             nll.append(res.nll)
+        guard = bool(opts.get("guard", adapt > 0))
+        kept = "ekf"
+        if guard:  # the nominal vehicle under the same road model, by the same likelihood
+            q_g = q_local if adapt else q_u
+            nom = ekf_pass(y, task.dt, channels, p_fixed, np.array([], int), z0[:_NXI],
+                           p0[:_NXI, :_NXI], r, q_g, 0.0, smooth=True)
+            nll.append(nom.nll)
+            if nom.nll <= res.nll:
+                kept = "nominal"
+                theta = np.zeros(n_k)
+                res = nom
         z_out = res.z_smooth if res.z_smooth is not None else res.z_filt
         values = {n: float(nominal[j] * np.exp(theta[j])) for j, n in enumerate(unknowns)}
         info = {
@@ -595,6 +649,8 @@ class EKFAugmented(roadbench.Estimator):
             "gd0_evaluations": evaluations,
             "q_u": q_u,
             "adapt": adapt,
+            "kept": kept,
+            "nonstationary": nonstationary,
             "local_gd0_quantiles": levels,
             "q_theta": q_theta,
             "nll": nll,
