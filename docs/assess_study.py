@@ -1,7 +1,8 @@
 """``roadbench assess`` on roadbench's own exports of drives over the measured profiles
 (docs/assess.md).
 
-Run: python docs/assess_study.py [--reference DIR] [--out DIR]
+Run: python docs/assess_study.py [--reference DIR] [--out DIR] [--only A,B]
+     python docs/assess_study.py --tables DIR [DIR ...]   (the tables of earlier runs)
 
 Every shipped measured profile (``roadbench profiles``) is driven by the paper's vehicle
 and the fleet car at 10 and 25 m/s with unilateral tyre contact (wheels may leave the
@@ -111,35 +112,48 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reference", default=None)
     ap.add_argument("--out", default=None, help="write the tables as CSV here")
-    ap.add_argument("--only", default="", help="only the drives whose label contains this")
+    ap.add_argument("--only", default="",
+                    help="only the drives whose label contains one of these (comma-separated)")
+    ap.add_argument("--tables", nargs="+", default=None,
+                    help="print the tables of the CSVs earlier runs wrote with --out")
+    ap.add_argument("--no-profiles", action="store_true",
+                    help="leave out the table of the shipped profiles' IRI")
     args = ap.parse_args()
+    if args.tables:
+        runs = pd.concat([pd.read_csv(Path(d) / "assess_runs.csv") for d in args.tables])
+        seg = pd.concat([pd.read_csv(Path(d) / "assess_segments.csv") for d in args.tables])
+        report(runs.reset_index(drop=True), seg.reset_index(drop=True),
+               seg["iri_reference"].notna().any())
+        return
     ref = reference_iri(args.reference)
     tmp = Path(tempfile.mkdtemp(prefix="assess_study_"))
 
-    print("## IRI of the shipped profiles: roadbench against the reference\n")
-    print("| profile | roadbench (m/km) | reference | difference | 25-sample average "
-          "applied first, reference |")
-    print("|---|---|---|---|---|")
-    for name in measured_names():
-        p = measured_profile(name)
-        if p.length < 20:
-            p = lay_in_flat(p, 50.0, 20.0)
-            name = f"{name} (in 50 m of flat road)"
-        ours = iri(p.z, p.dx)
-        if ref is None:
-            print(f"| {name} | {ours:.4f} | | | |")
-            continue
-        theirs = ref(p.x, p.z, round(p.length, 6))[0]
-        k = max(1, int(round(0.25 / p.dx))) if p.dx < 1 / 6 else 1
-        zf = np.convolve(p.z, np.ones(k) / k, mode="valid")
-        xf = p.x[: zf.size]
-        same = ref(xf - xf[0], zf, round(xf[-1] - xf[0], 6), box=False)[0]
-        print(f"| {name} | {ours:.4f} | {theirs:.4f} | {100 * (ours / theirs - 1):+.2f} % "
-              f"| {same:.4f} ({100 * (ours / same - 1):+.1e} %) |")
+    only = [o for o in args.only.split(",") if o]
+    if not args.no_profiles:
+        print("## IRI of the shipped profiles: roadbench against the reference\n")
+        print("| profile | roadbench (m/km) | reference | difference | 25-sample average "
+              "applied first, reference |")
+        print("|---|---|---|---|---|")
+        for name in measured_names():
+            p = measured_profile(name)
+            if p.length < 20:
+                p = lay_in_flat(p, 50.0, 20.0)
+                name = f"{name} (in 50 m of flat road)"
+            ours = iri(p.z, p.dx)
+            if ref is None:
+                print(f"| {name} | {ours:.4f} | | | |")
+                continue
+            theirs = ref(p.x, p.z, round(p.length, 6))[0]
+            k = max(1, int(round(0.25 / p.dx))) if p.dx < 1 / 6 else 1
+            zf = np.convolve(p.z, np.ones(k) / k, mode="valid")
+            xf = p.x[: zf.size]
+            same = ref(xf - xf[0], zf, round(xf[-1] - xf[0], 6), box=False)[0]
+            print(f"| {name} | {ours:.4f} | {theirs:.4f} | {100 * (ours / theirs - 1):+.2f} % "
+                  f"| {same:.4f} ({100 * (ours / same - 1):+.1e} %) |")
 
     rows, segs = [], []
     for label, _name, veh, speed, road in drives():
-        if args.only not in label:
+        if only and not any(o in label for o in only):
             continue
         v = FLEET[veh].vehicle
         road_csv, veh_toml = tmp / "road.csv", tmp / "vehicle.toml"
@@ -205,15 +219,19 @@ def main() -> None:
             row["iri_true"], row["iri_assessed"] = iri(zt, dx), float(summary["iri_m_per_km"])
         rows.append(row)
         print(f"{label}: {row}", file=sys.stderr, flush=True)
+        if args.out:  # after every drive: a run cut short keeps what it measured
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            pd.DataFrame(rows).to_csv(Path(args.out) / "assess_runs.csv", index=False)
+            pd.DataFrame(segs).to_csv(Path(args.out) / "assess_segments.csv", index=False)
+    report(pd.DataFrame(rows), pd.DataFrame(segs), ref is not None)
 
-    runs = pd.DataFrame(rows)
-    seg = pd.DataFrame(segs)
+
+def report(runs: pd.DataFrame, seg: pd.DataFrame, has_reference: bool) -> None:
+    """Print the tables of the drives ``runs`` and their segments ``seg``."""
+    ref = True if has_reference else None
+    seg = seg.copy()
     seg["error_pct"] = 100 * (seg["iri_assessed"] / seg["iri_true"] - 1)
     seg["error_ref_pct"] = 100 * (seg["iri_assessed"] / seg["iri_reference"] - 1)
-    if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        runs.to_csv(Path(args.out) / "assess_runs.csv", index=False)
-        seg.to_csv(Path(args.out) / "assess_segments.csv", index=False)
     print(f"\n## Unit checks and lift-off on {len(runs)} exported drives\n")
     print(f"- exports accepted by `roadbench assess`: {int(runs['accepted'].sum())} of "
           f"{len(runs)}")
