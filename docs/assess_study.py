@@ -228,8 +228,14 @@ def main() -> None:
 
 def report(runs: pd.DataFrame, seg: pd.DataFrame, has_reference: bool) -> None:
     """Print the tables of the drives ``runs`` and their segments ``seg``."""
+    from roadbench.assess import LEAD_IN_M
+
     ref = True if has_reference else None
     seg = seg.copy()
+    # the lead-in rule (segments from the record's start up to LEAD_IN_M at most low),
+    # also for tables written before it
+    early = (seg["start_m"] < LEAD_IN_M) & (seg["confidence"] == "high")
+    seg.loc[early, "confidence"] = "low"
     seg["error_pct"] = 100 * (seg["iri_assessed"] / seg["iri_true"] - 1)
     seg["error_ref_pct"] = 100 * (seg["iri_assessed"] / seg["iri_reference"] - 1)
     print(f"\n## Unit checks and lift-off on {len(runs)} exported drives\n")

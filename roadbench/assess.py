@@ -55,6 +55,13 @@ LIFTOFF_MIN_S = 0.005
 #: A parameter within this fraction of a bound is "on its bound" (the search was stopped
 #: by the bound, so the estimate is not an identification).
 BOUND_TOLERANCE = 1e-3
+#: Lead-in (m): segments that begin within it of the record's start are at most ``low``.
+#: The estimate starts from an unknown state and the IRI's reference quarter car from the
+#: profile's first slope; both transients decay over distance. Measured on roadbench's
+#: own exports of the surveyed road (docs/assess.md, 10 and 25 m/s): IRI errors of
+#: +700-1000 % in 0-10 m, +100-170 % in 10-20 m, +17-30 % in 20-30 m, and a median of
+#: 4 % beyond.
+LEAD_IN_M = 30.0
 
 
 def read_measurements(path: str | Path) -> pd.DataFrame:
@@ -347,9 +354,10 @@ def assess(task: Task, estimator: str = "mve-cuckoo", segment: float = 10.0,
     air = liftoff(task.measurements, task.nominal)
     bounded = on_bounds(dict(est.parameters), task.bounds)
     seg["airborne_pct"] = _segment_airborne(air, task, x, seg, z.size)
+    lead_in = seg["start_m"].to_numpy() < float(x[0]) + LEAD_IN_M
     seg["confidence"] = [
-        "unreliable" if p > 0 else ("low" if bounded or not np.isfinite(p) else "high")
-        for p in seg["airborne_pct"]]
+        "unreliable" if p > 0 else ("low" if bounded or not np.isfinite(p) or early else "high")
+        for p, early in zip(seg["airborne_pct"], lead_in, strict=True)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fit = iso8608_class(z, dx)
@@ -362,7 +370,9 @@ def assess(task: Task, estimator: str = "mve-cuckoo", segment: float = 10.0,
         parameters=dict(est.parameters),
         wheel_profile=est.profile,
         estimator=estimator,
-        info={"warnings": [str(w.message) for w in caught] + _notes(air, bounded, seg)},
+        info={"warnings": [str(w.message) for w in caught] + _notes(air, bounded, seg)
+              + [f"the first {LEAD_IN_M:g} m are a lead-in (the estimator's and the IRI's "
+                 "start-up): their segments' confidence is at most low"]},
         airborne=air,
         bounded=bounded,
     )

@@ -48,6 +48,12 @@ def test_assess_recovers_the_iri_of_an_exported_drive_within_5pct(exported, tmp_
     # segments cover the drive and their step-weighted mean is the whole IRI
     seg = result.segments
     assert seg["start_m"].iloc[0] == pytest.approx(0.0) and len(seg) == 14
+    # the lead-in's segments are at most low confidence, the rest here high
+    from roadbench.assess import LEAD_IN_M
+
+    early = seg["start_m"] < LEAD_IN_M
+    assert (seg.loc[early, "confidence"] == "low").all() and early.sum() == 3
+    assert (seg.loc[~early, "confidence"] == "high").all()
 
 
 def test_cli_assess_writes_outputs(exported, tmp_path, capsys):
@@ -329,7 +335,10 @@ def test_assess_flags_the_segments_with_liftoff(belgian_drive, capsys, tmp_path)
     true_bad = {int(np.floor((x - xs[0]) / 10.0)) for x in xs[either]}
     flagged = set(np.flatnonzero(seg["confidence"].to_numpy() == "unreliable"))
     assert flagged == true_bad and {6} <= flagged  # the patch is at 60-70 m
-    assert set(seg["confidence"]) <= {"unreliable", "high"}  # mve-nominal: no bounds
+    from roadbench.assess import LEAD_IN_M
+
+    # mve-nominal: no bounds; low only in the lead-in
+    assert set(seg.loc[seg["start_m"] >= LEAD_IN_M, "confidence"]) <= {"unreliable", "high"}
     assert any("IRI unreliable in" in w for w in result.info["warnings"])
     assert main(["assess", str(path), "--speed", "25", "--estimator", "mve-nominal",
                  "--vehicle", str(_toml(tmp_path)), "--out", str(tmp_path / "o")]) == 0
