@@ -51,6 +51,8 @@ L = 140.0
 SPEEDS = (10.0, 25.0)
 VEHICLES = ("paper", "car")
 SEGMENT = 10.0
+#: Segments whose true IRI is below this (m/km) are flat: relative errors are not taken.
+FLAT_IRI = 0.5
 
 
 def reference_iri(folder: str | None):
@@ -201,10 +203,12 @@ def main() -> None:
             zt = zt - zt.mean()
             true = iri_segments(zt, dx, SEGMENT, x_start=float(task.x[0]))
             refs = ref(dx * np.arange(zt.size), zt, SEGMENT) if ref is not None else None
-            # the segments where a wheel truly left the road (the profile's samples of
-            # either wheel, as assess counts them)
+            # the segments where a wheel truly left the road: the road positions under a
+            # wheel in flight, the front's at task.x, the rear's one wheelbase behind
             x_true = float(task.x[0]) + dx * np.arange(zt.size)
-            air_x = np.interp(x_true, task.x, air.any(axis=1).astype(float)) > 0
+            air_x = ((np.interp(x_true, task.x, air[:, 0].astype(float)) > 0)
+                     | (np.interp(x_true, task.x - v.wheelbase, air[:, 1].astype(float),
+                                  left=0.0, right=0.0) > 0))
             for j, r in res.iterrows():
                 inside = (x_true >= r["start_m"]) & (x_true < r["end_m"])
                 segs.append({
@@ -236,8 +240,12 @@ def report(runs: pd.DataFrame, seg: pd.DataFrame, has_reference: bool) -> None:
     # also for tables written before it
     early = (seg["start_m"] < LEAD_IN_M) & (seg["confidence"] == "high")
     seg.loc[early, "confidence"] = "low"
+    # relative errors on rough segments only; flat ones (the flat road around a patch)
+    # are reported by the IRI assessed there, m/km
+    flat = seg["iri_reference"].fillna(seg["iri_true"]) < FLAT_IRI
     seg["error_pct"] = 100 * (seg["iri_assessed"] / seg["iri_true"] - 1)
     seg["error_ref_pct"] = 100 * (seg["iri_assessed"] / seg["iri_reference"] - 1)
+    seg.loc[flat, ["error_pct", "error_ref_pct"]] = np.nan
     print(f"\n## Unit checks and lift-off on {len(runs)} exported drives\n")
     print(f"- exports accepted by `roadbench assess`: {int(runs['accepted'].sum())} of "
           f"{len(runs)}")
@@ -258,24 +266,32 @@ def report(runs: pd.DataFrame, seg: pd.DataFrame, has_reference: bool) -> None:
               f"{r.get('missed_pct_of_true', np.nan):.1f} | {r.get('iri_true', np.nan):.3f} | "
               f"{r.get('iri_assessed', np.nan):.3f} |")
     if ref is not None:
-        dev = (seg["iri_true"] / seg["iri_reference"] - 1).abs()
+        dev = (seg["iri_true"] / seg["iri_reference"] - 1).abs()[~flat]
         print(f"\nroadbench.condition.iri against the reference on the {dev.notna().sum()} "
-              f"true-profile segments: max |difference| {100 * dev.max():.2g} %, median "
-              f"{100 * dev.median():.2g} %")
+              f"true-profile segments with IRI >= {FLAT_IRI:g} m/km: max |difference| "
+              f"{100 * dev.max():.2g} %, median {100 * dev.median():.2g} %")
+    fl = seg[flat]
+    if len(fl):
+        print(f"\n{len(fl)} flat segments (true IRI < {FLAT_IRI:g} m/km, median "
+              f"{fl['iri_true'].median():.3f}): IRI assessed median "
+              f"{fl['iri_assessed'].median():.3f}, max {fl['iri_assessed'].max():.3f} m/km; "
+              f"by confidence: " + ", ".join(
+                  f"{c} {len(g)} (max {g['iri_assessed'].max():.3f})"
+                  for c, g in fl.groupby("confidence")))
     col = "error_ref_pct" if ref is not None else "error_pct"
     print(f"\n## Per-segment IRI error by confidence (assessed against the IRI of the true "
           f"profile by {'the reference' if ref is not None else 'roadbench'})\n")
     print("| confidence | segments | median abs. error (%) | 90th percentile (%) | "
           "max (%) |")
     print("|---|---|---|---|---|")
-    for c, g in seg.groupby("confidence"):
+    for c, g in seg[~flat].groupby("confidence"):
         e = g[col].abs()
         print(f"| {c} | {len(g)} | {e.median():.1f} | {e.quantile(0.9):.1f} | {e.max():.1f} |")
     print("\n## Per-segment IRI error by drive (high-confidence segments)\n")
     print("| drive | segments | IRI reference, median (m/km) | median abs. error (%) | "
           "max (%) |")
     print("|---|---|---|---|---|")
-    for d, g in seg[seg["confidence"] == "high"].groupby("drive", sort=False):
+    for d, g in seg[(seg["confidence"] == "high") & ~flat].groupby("drive", sort=False):
         e = g[col].abs()
         print(f"| {d} | {len(g)} | {g['iri_reference'].median():.2f} | {e.median():.1f} | "
               f"{e.max():.1f} |")
