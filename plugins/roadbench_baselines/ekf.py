@@ -40,7 +40,8 @@ Continuous model, with ``xi = [x, u]``::
   from the nominal prior with that time-varying intensity (the Van Loan integral is
   linear in it). The levels adapt from the data in both directions; nothing about the
   class is told. Where the local level's 95 % quantile exceeds 4 × its 5 % one (a patch
-  in a smooth road: 7.7 on the Belgian block below; 1.5 on A-v15-n10-u8-s0) the
+  in a smooth road: 7.7 on the Belgian block below; 1.5 on A-v15-n10-u8-s0, 2.4 on
+  C-v25-n5-u8-s1) the
   parameters' prior std is cut to 0.07 (a third): there the road state and the tyre
   stiffnesses trade against each other in the rough part, and the wide prior let them run
   to their bounds. Last, a guard: the nominal vehicle's smoother under
