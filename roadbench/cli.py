@@ -242,15 +242,22 @@ def _cmd_assess(args: argparse.Namespace) -> int:
     summary = {"iri_m_per_km": result.iri, "iri_condition": iri_condition(result.iri),
                "iri_condition_scale": fhwa, "iso8608_class": result.road_class,
                "iso8608_scale": iso, "gd0_m3": result.gd0, "estimator": name,
+               "liftoff_checked": result.airborne is not None,
+               "airborne_pct": (100.0 * float(result.airborne.mean())
+                                if result.airborne is not None else float("nan")),
+               "unreliable_segments": int((seg["confidence"] == "unreliable").sum()),
+               "params_on_bounds": ";".join(f"{k}:{v}" for k, v in
+                                            sorted(result.bounded.items())),
                **{f"param_{k}": v for k, v in result.parameters.items()}}
     import pandas as pd
 
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     plot_assessment(result, out / "report.png")
-    print(f"{'start (m)':>10} {'end (m)':>8} {'IRI (m/km)':>11}  condition (FHWA IRI band)")
+    print(f"{'start (m)':>10} {'end (m)':>8} {'IRI (m/km)':>11} {'airborne':>9}  "
+          f"{'confidence':<11} condition (FHWA IRI band)")
     for _, r in seg.iterrows():
-        print(f"{r['start_m']:>10.1f} {r['end_m']:>8.1f} {r['iri_m_per_km']:>11.3f}  "
-              f"{r['condition']}")
+        print(f"{r['start_m']:>10.1f} {r['end_m']:>8.1f} {r['iri_m_per_km']:>11.3f} "
+              f"{r['airborne_pct']:>8.2f}%  {r['confidence']:<11} {r['condition']}")
     print(f"whole: IRI {result.iri:.3f} m/km, {iri_condition(result.iri)} by the FHWA IRI "
           f"bands; ISO 8608 class {result.road_class} (G_d(n0) = {result.gd0:.3g} m³)")
     print(f"scales: condition = {fhwa}; class = {iso}. They are different scales: an ISO "
@@ -276,12 +283,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for name, (ids, desc, origin) in plugin_suites().items():
         print(f"  {name:<20} {len(ids()):>4} scenarios  {desc} ({origin})")
     from roadbench.physics.fleet import FLEET
+    from roadbench.physics.fleet_w3 import fleet_w3
     from roadbench.physics.grades import SENSOR_GRADES
 
     print("vehicles (world 2 ids name one):")
     for name, v in FLEET.items():
         print(f"  {name:<20} {v.kind}; {v.source}")
-    print("sensor grades (world 2 ids name one, optionally with a rate: mems250):")
+    print("vehicles (world 3 ids name one):")
+    for name, v in fleet_w3().items():
+        print(f"  {name:<20} {v.kind}; {v.source}")
+    print("sensor grades (world 2 and 3 ids name one, optionally with a rate: mems250):")
     for name, g in SENSOR_GRADES.items():
         print(f"  {name:<20} {g.rate_hz:>6g} Hz  {g.description}")
     errors = load_errors()
@@ -531,6 +542,60 @@ def _cmd_new_plugin(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_profiles(args: argparse.Namespace) -> int:
+    import warnings
+
+    from roadbench.condition.iri import iri
+    from roadbench.condition.roadclass import iso8608_class
+    from roadbench.physics.measured import (
+        MEASURED,
+        measured_names,
+        measured_profile,
+        provenance,
+        read_profile,
+    )
+
+    for f in args.files:
+        if not Path(f).is_file():
+            raise UsageError(f"profile file not found: {f}")
+    if args.out:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {out} is a file; give a directory")
+    if args.files:
+        rows = [(Path(f).name, read_profile(f, lateral=args.lateral), "", "") for f in args.files]
+    else:
+        rows = []
+        for name in measured_names():
+            prov = provenance(name)
+            rows.append((name, measured_profile(name), MEASURED[name].kind,
+                         f"{prov['licence']}, {prov['repository']} {prov['path']} "
+                         f"@ {prov['commit'][:10]}"))
+    table = []
+    for name, prof, kind, source in rows:  # every fit before any output
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit = iso8608_class(prof.z - prof.z.mean(), prof.dx)
+        table.append((name, prof, kind, source, fit, iri(prof.z, prof.dx), bool(caught)))
+    print(f"{'profile':<22} {'kind':<6} {'length':>8} {'dx':>7} {'IRI':>7} {'class':>5} "
+          f"{'G_d(n0)':>9} {'w':>5}  source")
+    print(f"{'':<22} {'':<6} {'(m)':>8} {'(m)':>7} {'(m/km)':>7} {'':>5} {'(m³)':>9} "
+          f"{'':>5}  (ISO 8608 fit: G_d(n0) at w = 2, free waviness w)")
+    for name, prof, kind, source, fit, value, short in table:
+        print(f"{name:<22} {kind:<6} {prof.length:>8.2f} {prof.dx:>7.3g} {value:>7.2f} "
+              f"{fit.road_class + ('*' if short else ''):>5} {fit.gd0:>9.3g} "
+              f"{fit.waviness:>5.2f}  {source}")
+        if args.out:
+            out.mkdir(parents=True, exist_ok=True)
+            prof.to_csv(out / f"{Path(name).stem}.csv")
+    if any(r[-1] for r in table):
+        print("* profile too short for a well-resolved fit (ISO 8608 class extrapolated "
+              "below 0.15 cycles/m)")
+    if args.out:
+        print(f"wrote {len(rows)} profile(s) as x, z CSV to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``roadbench`` command."""
     from roadbench._version import __version__
@@ -703,6 +768,18 @@ def build_parser() -> argparse.ArgumentParser:
     cch.add_argument("--clear", action="store_true",
                      help="delete every cached drive (they are re-simulated when needed)")
     cch.set_defaults(func=_cmd_cache)
+
+    prof = sub.add_parser(
+        "profiles", help="measured road profiles: the shipped ones, or your files",
+        description="List the measured profiles shipped with roadbench (name, kind, length, "
+        "spacing, IRI, ISO 8608 fit and waviness, licence and source), or the same for "
+        "FILE(s): x, z text/CSV or OpenCRG .crg (a longitudinal cut at --lateral).",
+    )
+    prof.add_argument("files", nargs="*", metavar="FILE", help="profile files (optional)")
+    prof.add_argument("--lateral", type=float, default=0.0,
+                      help="lateral offset of a .crg cut, m, left positive (default 0)")
+    prof.add_argument("--out", metavar="DIR", help="also write each profile as x, z CSV")
+    prof.set_defaults(func=_cmd_profiles)
 
     new = sub.add_parser(
         "new-plugin", help="write a complete estimator plugin package to start from",
