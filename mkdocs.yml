@@ -37,9 +37,11 @@ nav:
       - Writing an estimator: writing-an-estimator.md
       - What an estimator needs: capabilities.md
       - Learning with Gymnasium: environments.md
+      - Assessing a measured drive: assess.md
   - Guide:
       - The model: model.md
       - The worlds: world.md
+      - Measured road profiles: profiles.md
       - Results: results.md
       - The ceiling: ceiling.md
       - The paper, reproduced: paper.md

@@ -35,7 +35,7 @@ README = ROOT / "README.md"
 #: every document whose command blocks are checked and run, in order
 DOCUMENTS = [README, *(ROOT / "docs" / f"{name}.md" for name in (
     "first-run", "writing-an-estimator", "environments", "results", "paper", "security",
-    "development"))]
+    "ceiling", "development"))]
 EMPTY_DIR = "# in an empty directory"
 
 #: Documented, too long for CI (or run by another step of .ci/run): command -> reason.
@@ -45,6 +45,15 @@ NOT_RUN: dict[str, str] = {
     "python -m pytest -m slow": "the long validations: tens of minutes",
     "python -m pytest -m bench": "speed measurements: they need a quiet machine",
     "bash .ci/run": "it is what runs these blocks",
+    "pytest -q -m ci tests/test_ml_wheelbase.py tests/test_oneroad.py":
+        ".ci/run's long-correctness step (-m ci) runs them",
+    "roadbench run --suite standard --estimator ml-wheelbase --estimator mve-cuckoo-w "
+    "--no-reference --jobs 2 --out runs/ceiling":
+        "the whole standard suite, two estimators: about an hour on two cores",
+    "python docs/ceiling_figures.py runs/ceiling leaderboard/runs/standard":
+        "it reads the standard-suite run above",
+    "python docs/ceiling_figures.py runs/ceiling leaderboard/runs/standard --seeds 0,1":
+        "it reads the standard-suite run above",
     'pip install -e ".[docs]" && mkdocs build --strict':
         ".ci/run's own docs step runs it (into its work directory)",
     "roadbench paper --fast": "minutes of optimisation (4 min 21 s on 2 cores)",
