@@ -23,11 +23,8 @@ included; nothing in it integrates an acceleration.
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 import roadbench
-from roadbench.estimation import noise_std, oracle_smoother, road_prior
-from roadbench.estimation.spectral import whittle_fit
 
 #: Sample rate (Hz) the likelihood works at, at most.
 FIT_RATE_HZ = 200.0
@@ -45,6 +42,11 @@ class WhittleRTS(roadbench.Estimator):
                    "wheels, profile by the RTS smoother of that vehicle")
 
     def estimate(self, task: roadbench.Task) -> roadbench.Estimate:
+        import scipy.signal  # here, not at import: `roadbench list` stays light
+
+        from roadbench.estimation import noise_std, oracle_smoother, road_prior
+        from roadbench.estimation.spectral import whittle_fit
+
         channels = list(task.channels)
         y = task.y(channels)
         std = noise_std(task, channels)
