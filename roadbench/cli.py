@@ -472,6 +472,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if report.compared == 0:
         print("no (estimator, scenario) pair in common with the baseline", file=sys.stderr)
         return 1
+    if report.new and not args.allow_new:
+        print(f"{len(report.new)} estimator(s) with no baseline row: "
+              f"{', '.join(report.new)} (add their rows to the baseline, or --allow-new)",
+              file=sys.stderr)
+        return 1
     return 0 if report.ok else 1
 
 
@@ -487,11 +492,29 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_new_plugin(args: argparse.Namespace) -> int:
     from roadbench.scaffold import new_plugin
 
-    written = new_plugin(args.name, args.dir)
+    written = new_plugin(args.name, args.dir, author=args.author, email=args.email,
+                         license=args.license)
     root = Path(args.dir) if args.dir else Path(args.name)
     for path in written:
         print(f"wrote {path}")
     print(f"next: pip install -e {root} && python -m pytest {root} && roadbench list")
+    return 0
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from roadbench.submit import submit
+
+    if args.out:
+        out = Path(args.out)
+        if not out.is_dir():
+            _writable(args.out, "--out")
+    path, sha, manifest = submit(args.dir, out=args.out, suite=args.suite, jobs=args.jobs,
+                                 progress=not args.quiet)
+    for name, s in manifest["local_run"]["estimators"].items():
+        print(f"{name}: {s['ok']}/{s['scenarios']} ok on the {args.suite} suite, median nRMSE "
+              f"{s['nrmse_median']}")
+    print(f"wrote {path}")
+    print(f"sha256 {sha}")
     return 0
 
 
@@ -648,6 +671,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="relative rmse_m increase allowed (default 0.10)")
     chk.add_argument("--param-tolerance", type=_positive(), default=1.0, metavar="PP",
                      help="parameter error increase allowed, percentage points (default 1)")
+    chk.add_argument("--allow-new", action="store_true",
+                     help="do not fail on estimators of the run that have no baseline row "
+                     "(they are still named)")
     chk.set_defaults(func=_cmd_check)
 
     new = sub.add_parser(
@@ -661,7 +687,32 @@ def build_parser() -> argparse.ArgumentParser:
                      "my-smoother (module my_smoother, distribution roadbench-my-smoother)")
     new.add_argument("--dir", metavar="DIR", default=None,
                      help="where to write the package (default ./NAME; must be new or empty)")
+    new.add_argument("--author", metavar="NAME", default=None,
+                     help="the author's name (pyproject authors; roadbench submit needs it)")
+    new.add_argument("--email", metavar="ADDR", default=None,
+                     help="the author's contact email (roadbench submit needs it)")
+    new.add_argument("--license", metavar="SPDX", default=None,
+                     help="the plugin's licence, an SPDX expression such as MIT "
+                     "(roadbench submit needs it)")
     new.set_defaults(func=_cmd_new_plugin)
+
+    smt = sub.add_parser(
+        "submit", help="check a plugin and write its submission bundle (docs/submitting.md)",
+        description="From a plugin's directory: read its metadata (author, contact email, "
+        "licence, version), run the conformance kit and the quick suite, then write one "
+        "bundle file (the plugin's wheel and a manifest) and print its SHA-256.",
+    )
+    smt.add_argument("dir", nargs="?", default=".", metavar="DIR",
+                     help="the plugin's directory, with its pyproject.toml (default .)")
+    smt.add_argument("--out", metavar="F", default=None,
+                     help="the bundle file, or a directory for its default name "
+                     "(default DIR/dist/)")
+    smt.add_argument("--suite", default="quick", metavar="NAME",
+                     help="the suite run locally (default quick)")
+    smt.add_argument("--jobs", type=_positive(int), default=None,
+                     help="parallel workers of the local run (default: number of cores)")
+    smt.add_argument("--quiet", action="store_true", help="no progress lines")
+    smt.set_defaults(func=_cmd_submit)
     return parser
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -430,23 +430,28 @@ def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None 
 
 @dataclass
 class CheckReport:
-    """Outcome of :func:`check`: regressions (fail the check), notes (timing, versions)."""
+    """Outcome of :func:`check`: regressions (fail the check), estimators of the run with
+    no baseline row (``new``: fail it unless allowed), notes (timing, versions)."""
 
     regressions: pd.DataFrame
     compared: int
     notes: list[str]
+    new: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
+        """No regression (new estimators are judged by the caller: ``--allow-new``)."""
         return self.regressions.empty
 
     def text(self) -> str:
         lines = [f"compared {self.compared} (estimator, scenario) pairs"]
         if self.ok:
-            lines.append("no accuracy regression")
+            lines.append("no accuracy regression on the pairs compared")
         else:
             lines.append(f"{len(self.regressions)} regression(s):")
             lines.append(self.regressions.to_string(index=False))
+        for name in self.new:
+            lines.append(f"new: {name} has no row in the baseline (not compared)")
         lines += self.notes
         return "\n".join(lines)
 
@@ -456,7 +461,8 @@ def check(current: pd.DataFrame, baseline: pd.DataFrame, tolerance: float = 0.10
     """Compare a run with the committed baseline on the (estimator, scenario) pairs both
     contain. A regression: an ``ok`` baseline row that now failed; ``rmse_m`` above
     baseline × (1 + ``tolerance``); ``param_error_pct`` above baseline by more than
-    ``max(param_tolerance_pp, tolerance × baseline)`` points. Timing is reported only."""
+    ``max(param_tolerance_pp, tolerance × baseline)`` points. Timing is reported only.
+    Estimators of ``current`` with no row at all in ``baseline`` are listed in ``new``."""
     from roadbench.bench.online import split_tracks
 
     current, baseline = split_tracks(current)[0], split_tracks(baseline)[0]  # offline only
@@ -493,4 +499,6 @@ def check(current: pd.DataFrame, baseline: pd.DataFrame, tolerance: float = 0.10
                              f" vs baseline {g['wb'].median():.3g} s")
     regressions = pd.DataFrame(regs, columns=["estimator", "scenario", "metric", "baseline",
                                               "now"])
-    return CheckReport(regressions, len(merged), notes)
+    new = sorted(set(current["estimator"].astype(str)) - set(baseline["estimator"].astype(str))
+                 ) if len(current) else []
+    return CheckReport(regressions, len(merged), notes, new)
