@@ -518,6 +518,27 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from roadbench.evaluate import Limits, evaluate
+
+    key = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
+    if not key:
+        raise UsageError("give --secret-key FILE (or set ROADBENCH_SECRET_KEY)")
+    result = evaluate(args.bundle, key, args.board, work=args.work, suite=args.suite,
+                      wheelhouse=args.wheelhouse, lock=args.lock,
+                      roadbench_wheel=args.roadbench_wheel, jobs=args.jobs,
+                      season=args.season,
+                      limits=Limits(wall_s=args.timeout, memory_gib=args.memory_limit))
+    print(f"bundle {result.bundle_sha256}: {result.status}: {result.detail}")
+    for name, counts in result.counts.items():
+        print(f"  {name}: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+    if result.work is not None:
+        print(f"report: {result.work / 'report.json'}")
+    if result.status == "invalid-bundle":
+        return 2
+    return 0 if result.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``roadbench`` command."""
     from roadbench._version import __version__
@@ -713,6 +734,40 @@ def build_parser() -> argparse.ArgumentParser:
                      help="parallel workers of the local run (default: number of cores)")
     smt.add_argument("--quiet", action="store_true", help="no progress lines")
     smt.set_defaults(func=_cmd_submit)
+
+    ev = sub.add_parser(
+        "evaluate", help="maintainers: evaluate a submission bundle and publish it",
+        description="Verify a submission bundle, install it offline into a fresh "
+        "environment from the lock, run the conformance kit and the hidden suite there, and "
+        "re-publish the board with the new rows and a provenance record "
+        "(docs/submitting.md). A bundle already on the board is not run again.",
+    )
+    ev.add_argument("bundle", metavar="BUNDLE", help="the .submission.tar file")
+    ev.add_argument("--secret-key", metavar="FILE", default=None,
+                    help="the season's key (default: $ROADBENCH_SECRET_KEY)")
+    ev.add_argument("--board", metavar="DIR", required=True,
+                    help="the published board (e.g. leaderboard/): its hidden.csv and "
+                    "baseline.csv are read, and it is re-published")
+    ev.add_argument("--wheelhouse", metavar="DIR", required=True,
+                    help="the allowed wheels: the lock's, and any dependency a plugin may use")
+    ev.add_argument("--roadbench-wheel", metavar="F.whl", required=True,
+                    help="the roadbench wheel the environment runs (python -m build)")
+    ev.add_argument("--lock", metavar="F.txt", default=None,
+                    help="pinned requirements (default requirements/lock.txt of the source "
+                    "tree; without one, the pins of this environment)")
+    ev.add_argument("--suite", default="standard", metavar="NAME",
+                    help="the official suite (default standard)")
+    ev.add_argument("--season", default=None, help="a name of the season (default: the "
+                    "key's fingerprint)")
+    ev.add_argument("--work", metavar="DIR", default=None,
+                    help="where environments, runs and reports go (default ./evaluations)")
+    ev.add_argument("--timeout", type=_positive(), default=600.0,
+                    help="wall seconds per estimate (default 600)")
+    ev.add_argument("--memory-limit", type=_positive(), default=6.0, metavar="GIB",
+                    help="address space per estimate, GiB (default 6)")
+    ev.add_argument("--jobs", type=_positive(int), default=None,
+                    help="parallel workers of the hidden run (default: number of cores)")
+    ev.set_defaults(func=_cmd_evaluate)
     return parser
 
 

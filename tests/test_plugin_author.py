@@ -116,7 +116,8 @@ def test_new_plugin_writes_a_package_whose_conformance_test_passes(tmp_path, cap
     own directory, its own config), passes roadbench.testing.check_estimator."""
     root = _new_plugin(tmp_path)
     assert {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()} == {
-        "pyproject.toml", "my_smoother/__init__.py", "tests/test_conformance.py", "README.md"}
+        "pyproject.toml", "my_smoother/__init__.py", "tests/test_conformance.py", "README.md",
+        ".github/workflows/benchmark.yml", ".gitignore"}
     import tomllib
 
     meta = tomllib.loads((root / "pyproject.toml").read_text())

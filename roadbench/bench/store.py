@@ -27,6 +27,8 @@ from typing import Any
 
 import pandas as pd
 
+from roadbench._version import results_version
+
 __all__ = ["ResultsStore", "CorruptResultsError", "row_key", "key_fields", "RESULTS_FILE",
            "fingerprint", "canonical_options"]
 
@@ -80,7 +82,8 @@ def _online(row: dict[str, Any], field: str) -> str | None:
 
 def key_fields(row: dict[str, Any]) -> dict[str, str]:
     """The named fields a row's key hashes: ``scenario``, ``estimator``, ``version``,
-    ``options`` (canonical JSON), ``roadbench_version``, ``vehicle`` (fingerprint of the
+    ``options`` (canonical JSON), ``roadbench_version`` (mapped through
+    :func:`roadbench._version.results_version`), ``vehicle`` (fingerprint of the
     nominal vehicle's parameters) and, when present, ``scenario_config`` and (hidden
     runs) ``key_fingerprint``.
 
@@ -95,7 +98,8 @@ def key_fields(row: dict[str, Any]) -> dict[str, str]:
         "estimator": str(row.get("estimator", "")),
         "version": str(row.get("version", "")),
         "options": canonical_options(row.get("options")),
-        "roadbench_version": str(row.get("roadbench_version", "")),
+        # a release that changes no result keys its rows as the earlier one
+        "roadbench_version": results_version(str(row.get("roadbench_version", ""))),
         "vehicle": str(vehicle),
         "scenario_config": row.get("scenario_config") or None,
         # hidden runs: the secret key's fingerprint (never the key); NaN/"" for public rows
