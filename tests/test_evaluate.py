@@ -1,0 +1,206 @@
+"""``roadbench evaluate``'s control flow on a small board: what is published, the content
+key, and that every failure leaves the board's files byte for byte as they were.
+
+The environment, the probe and the hidden run are replaced here by stand-ins (the real
+ones, with pip, a fresh venv and a hidden run, are exercised by
+tests/test_submission_path.py, ``-m ci``); the stand-in run writes real result rows (the
+committed board's rows of mve-nominal under the new estimator's name) into a real store.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import sys
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from roadbench import evaluate as ev
+from roadbench.bench.store import ResultsStore
+from roadbench.bundle import write_bundle
+from roadbench.scenarios.secret import keygen
+
+ROOT = Path(__file__).resolve().parent.parent
+N = 16  # scenarios of the small board
+
+
+def _board_files(board: Path) -> dict[str, str]:
+    return {p.relative_to(board).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(board.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def base_board(tmp_path_factory):
+    """A board of the committed hidden rows of mve-nominal and ekf-augmented on N
+    scenarios, re-keyed to a test key (its hidden.csv, and a page standing in for the
+    published files, which evaluate reads none of): (key, board directory, its rows)."""
+    tmp = tmp_path_factory.mktemp("base")
+    key = keygen(tmp / "key")
+    hidden = pd.read_csv(ROOT / "leaderboard" / "hidden.csv")
+    ids = sorted(hidden["scenario"].unique())[:N]
+    rows = hidden[hidden["estimator"].isin(["mve-nominal", "ekf-augmented"])
+                  & hidden["scenario"].isin(ids)].copy()
+    rows["key_fingerprint"] = key.fingerprint
+    board = tmp / "board"
+    board.mkdir()
+    rows.to_csv(board / "hidden.csv", index=False)
+    (board / "index.html").write_text("<html>the board as published before</html>")
+    (board / "plots").mkdir()
+    (board / "plots" / "a.png").write_bytes(b"png before")
+    return key, board, rows
+
+
+@pytest.fixture
+def setup(tmp_path, base_board):
+    """(key, board, bundle, wheelhouse, roadbench wheel, rows): a copy of the base board,
+    a bundle of a stand-in wheel, an empty wheelhouse."""
+    import shutil
+
+    key, base, rows = base_board
+    board = tmp_path / "board"
+    shutil.copytree(base, board)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("my_smoother/__init__.py", "")
+        zf.writestr("roadbench_my_smoother-0.1.0.dist-info/METADATA",
+                    "Metadata-Version: 2.4\nName: roadbench-my-smoother\nVersion: 0.1.0\n")
+    wheel = "roadbench_my_smoother-0.1.0-py3-none-any.whl"
+    bundle = tmp_path / "b.submission.tar"
+    write_bundle(bundle, {
+        "distribution": "roadbench-my-smoother", "version": "0.1.0", "author": "Ada L",
+        "contact": "ada.secret@example.org", "license": "MIT", "roadbench_version": "0.2.0",
+        "wheel": wheel, "estimators": [{"name": "my-smoother", "version": "1"}]},
+        {wheel: buf.getvalue()})
+    (tmp_path / "wh").mkdir()
+    (tmp_path / "rb.whl").write_bytes(b"stand-in")
+    return key, board, bundle, tmp_path / "wh", tmp_path / "rb.whl", rows
+
+
+def _stand_ins(monkeypatch, rows, status="ok", install="", probe=""):
+    calls = []
+
+    def build(work, *a, **k):
+        calls.append("build")
+        return (None, install) if install else (Path(sys.executable), "")
+
+    def fake_probe(*a, **k):
+        calls.append("probe")
+        return probe
+
+    def run(py, names, key, suite, out, work, limits, jobs=None):
+        calls.append("run")
+        store = ResultsStore(out)
+        for _, r in rows[rows["estimator"] == "mve-nominal"].iterrows():
+            row = {k: (None if isinstance(v, float) and v != v else v)
+                   for k, v in r.to_dict().items()}
+            row.update(estimator="my-smoother", version="1", status=status,
+                       error="" if status == "ok" else "timeout: exceeded the run's --timeout")
+            store.append(row)
+        return 0, ""
+
+    monkeypatch.setattr(ev, "build_environment", build)
+    monkeypatch.setattr(ev, "probe", fake_probe)
+    monkeypatch.setattr(ev, "run_hidden_suite", run)
+    return calls
+
+
+def _evaluate(setup, tmp_path):
+    key, board, bundle, wh, rb, _ = setup
+    return ev.evaluate(bundle, key.path, board, work=tmp_path / "work", wheelhouse=wh,
+                       roadbench_wheel=rb, lock=tmp_path / "no-lock.txt")
+
+
+@pytest.mark.ci  # one publication of the board: 14 s
+def test_a_good_bundle_is_published_with_its_provenance_then_never_rerun(
+        setup, tmp_path, monkeypatch):
+    key, board, bundle, *_, rows = setup
+    calls = _stand_ins(monkeypatch, rows)
+    result = _evaluate(setup, tmp_path)
+    assert result.status == "published", result.detail
+    assert calls == ["build", "probe", "run"]
+    sha = hashlib.sha256(bundle.read_bytes()).hexdigest()
+    record = json.loads((board / "submissions" / f"{sha}.json").read_text())
+    assert record["bundle_sha256"] == sha and record["key_fingerprint"] == key.fingerprint
+    assert record["rows"] == {"my-smoother": {"ok": N}}
+    assert record["estimators"] == [{"name": "my-smoother", "version": "1"}]
+    assert record["environment"]["lock"] is None and "numpy" in " ".join(
+        record["environment"]["pinned"])
+    hidden = pd.read_csv(board / "hidden.csv")
+    assert (hidden["estimator"] == "my-smoother").sum() == N
+    assert set(hidden["key_fingerprint"]) == {key.fingerprint}
+    board_md = (board / "LEADERBOARD.md").read_text()
+    assert "| my-smoother |" in board_md and "| mve-nominal |" in board_md
+    # the author's email is not published anywhere on the board
+    assert not any("ada.secret" in p.read_text(errors="replace")
+                   for p in board.rglob("*") if p.suffix in (".md", ".csv", ".html", ".json"))
+    # the same bundle again: nothing runs, nothing changes
+    before = _board_files(board)
+    calls.clear()
+    again = _evaluate(setup, tmp_path)
+    assert again.status == "already-published" and calls == []
+    assert _board_files(board) == before
+
+
+@pytest.mark.parametrize("failure, status, detail", [
+    ("install", "install-failed", "no matching distribution for torch"),
+    ("probe", "conformance-failed", "my-smoother fails the conformance kit"),
+    ("timeout", "run-failed", "no estimate of my-smoother succeeded"),
+])
+def test_a_failing_bundle_gets_a_report_and_the_board_is_unchanged(
+        setup, tmp_path, monkeypatch, failure, status, detail):
+    *_, board, _, _, _, rows = (None, *setup)
+    before = _board_files(board)
+    _stand_ins(monkeypatch, rows, status="timeout" if failure == "timeout" else "ok",
+               install=detail if failure == "install" else "",
+               probe=detail if failure == "probe" else "")
+    result = _evaluate(setup, tmp_path)
+    assert result.status == status and detail in result.detail
+    if failure == "timeout":
+        assert result.counts == {"my-smoother": {"timeout": N}}
+    assert _board_files(board) == before
+    report = json.loads((result.work / "report.json").read_text())
+    assert report["status"] == status and detail in report["detail"]
+
+
+def test_a_publication_that_fails_midway_restores_the_board(setup, tmp_path, monkeypatch):
+    *_, board, _, _, _, rows = (None, *setup)
+    before = _board_files(board)
+    _stand_ins(monkeypatch, rows)
+    from roadbench.bench import leaderboard
+
+    real = leaderboard.publish
+
+    def broken(df, directory, **kw):
+        (Path(directory) / "LEADERBOARD.md").write_text("half written")
+        (Path(directory) / "stray.csv").write_text("x")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(leaderboard, "publish", broken)
+    with pytest.raises(OSError, match="disk full"):
+        _evaluate(setup, tmp_path)
+    assert _board_files(board) == before
+    monkeypatch.setattr(leaderboard, "publish", real)
+
+
+def test_a_key_of_another_season_is_refused_before_any_work(setup, tmp_path, monkeypatch):
+    key, board, bundle, wh, rb, rows = setup
+    calls = _stand_ins(monkeypatch, rows)
+    other = keygen(tmp_path / "other")
+    with pytest.raises(ev.EvaluateError, match=f"season of key {key.fingerprint}"):
+        ev.evaluate(bundle, other.path, board, work=tmp_path / "work", wheelhouse=wh,
+                    roadbench_wheel=rb)
+    assert calls == [] and not (tmp_path / "work").exists()
+
+
+def test_an_estimator_name_already_on_the_board_is_refused(setup, tmp_path, monkeypatch):
+    key, board, bundle, wh, rb, rows = setup
+    _stand_ins(monkeypatch, rows)
+    hidden = pd.read_csv(board / "hidden.csv")
+    hidden.loc[hidden["estimator"] == "ekf-augmented", "estimator"] = "my-smoother"
+    hidden.to_csv(board / "hidden.csv", index=False)
+    result = _evaluate(setup, tmp_path)
+    assert result.status == "invalid-bundle" and "already on the board" in result.detail
