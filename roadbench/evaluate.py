@@ -196,6 +196,20 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
 
 
 # --------------------------------------------------------------------------- untrusted code
+def offline_prefix() -> list[str]:
+    """The command prefix that runs a process, and all it starts, with no network: a new,
+    empty network namespace from bubblewrap (everything else as it is); ``EvaluateError``
+    when bubblewrap is not installed. A plugin that connects anywhere fails: the
+    namespace's loopback is its own (a listening socket of this host is not there) and
+    every other address is unreachable."""
+    bwrap = shutil.which("bwrap")
+    if bwrap is None:
+        raise EvaluateError("roadbench evaluate runs submissions with no network through "
+                            "bubblewrap (bwrap), which is not installed: apt-get install "
+                            "bubblewrap")
+    return [bwrap, "--unshare-net", "--dev-bind", "/", "/", "--die-with-parent", "--"]
+
+
 #: What runs inside the evaluation environment to discover the plugin's estimators and run
 #: the conformance kit: it prints one JSON object (names, versions, failures) and nothing
 #: else on its standard output.
@@ -230,15 +244,16 @@ def run_untrusted(argv: list[str], cwd: Path, timeout: float, memory_bytes: int,
 
     The sandbox of hidden runs plugs in here (and in :func:`run_hidden_suite`): this is
     the only place the discovery and the conformance kit of a bundle run. Until then it is
-    a child process with an address-space limit, a timeout, a scrubbed environment and its
-    own empty working directory."""
+    a child process with no network (:func:`offline_prefix`), an address-space limit, a
+    timeout, a scrubbed environment and its own empty working directory."""
     import resource
 
     def limit() -> None:  # in the child, before exec
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
         os.setsid()
 
-    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL,
+    proc = subprocess.Popen([*offline_prefix(), *argv], cwd=cwd, env=env,
+                            stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             preexec_fn=limit)
     try:
@@ -298,8 +313,10 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
     (``roadbench run --secret-key``), rows in ``out``; returns ``(exit code, reason)``.
 
     The sandbox of hidden runs plugs in here: one call that runs the estimators of the
-    bundle on the hidden tasks and writes the trusted rows."""
-    cmd = [str(py.parent / "roadbench"), "run", "--secret-key", str(key), "--suite", suite,
+    bundle on the hidden tasks and writes the trusted rows. The whole run has no network
+    (:func:`offline_prefix`)."""
+    cmd = [*offline_prefix(), str(py.parent / "roadbench"), "run", "--secret-key", str(key),
+           "--suite", suite,
            *[a for n in names for a in ("--estimator", n)], "--no-reference", "--no-oracle",
            "--timeout", f"{limits.wall_s:g}", "--memory-limit", f"{limits.memory_gib:g}",
            "--out", str(out), "--quiet"]
@@ -375,6 +392,7 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
     returned :class:`Evaluation`'s status."""
     from roadbench.scenarios.secret import SecretKey
 
+    offline_prefix()  # bubblewrap is there, before any work
     limits = limits or Limits()
     board = Path(board)
     if not board.is_dir():

@@ -102,6 +102,7 @@ def _stand_ins(monkeypatch, rows, status="ok", install="", probe=""):
             store.append(row)
         return 0, ""
 
+    monkeypatch.setattr(ev, "offline_prefix", lambda: [])  # no bwrap needed here
     monkeypatch.setattr(ev, "build_environment", build)
     monkeypatch.setattr(ev, "probe", fake_probe)
     monkeypatch.setattr(ev, "run_hidden_suite", run)
@@ -204,3 +205,56 @@ def test_an_estimator_name_already_on_the_board_is_refused(setup, tmp_path, monk
     hidden.to_csv(board / "hidden.csv", index=False)
     result = _evaluate(setup, tmp_path)
     assert result.status == "invalid-bundle" and "already on the board" in result.detail
+
+
+_CONNECT = """
+import socket, sys
+s = socket.socket()
+s.settimeout(5)
+try:
+    s.connect(("127.0.0.1", int(sys.argv[1])))
+    print("connected")
+except OSError as exc:
+    print("blocked", exc.errno)
+"""
+
+
+def test_code_of_a_bundle_runs_with_no_network(tmp_path):
+    """A listening socket on this host: reached by a plain child process (the control),
+    unreachable from run_untrusted (a new network namespace)."""
+    import socket
+    import subprocess
+
+    if not __import__("shutil").which("bwrap"):
+        pytest.skip("no bubblewrap")
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+    port = str(srv.getsockname()[1])
+    try:
+        plain = subprocess.run([sys.executable, "-c", _CONNECT, port], capture_output=True,
+                               text=True, timeout=60)
+        assert plain.stdout.strip() == "connected"  # the control: the listener is there
+        code, out = ev.run_untrusted([sys.executable, "-c", _CONNECT, port], tmp_path, 60.0,
+                                     4 * 2**30, {"PATH": "/usr/bin:/bin"})
+    finally:
+        srv.close()
+    import errno
+
+    # the namespace's own loopback refuses; any other address is unreachable
+    word, number = out.decode().split()
+    assert code == 0 and word == "blocked"
+    assert int(number) in (errno.ECONNREFUSED, errno.ENETUNREACH)
+
+
+def test_an_untrusted_process_that_hangs_is_killed_at_its_timeout(tmp_path):
+    import threading
+
+    done = threading.Event()
+    result = []
+    t = threading.Thread(target=lambda: (result.append(ev.run_untrusted(
+        [sys.executable, "-c", "import time; time.sleep(600)"], tmp_path, 1.0, 2**30,
+        {"PATH": "/usr/bin:/bin"})), done.set()))
+    t.start()
+    assert done.wait(120)  # an event with a generous bound, not a timed assert
+    assert result == [(124, b"")]

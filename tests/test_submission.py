@@ -167,11 +167,14 @@ def test_the_size_cap_is_checked_before_the_bundle_is_read(tmp_path, monkeypatch
         read_bundle(path)
 
 
-def test_evaluate_reports_an_invalid_bundle_and_leaves_the_board_alone(tmp_path, capsys):
+def test_evaluate_reports_an_invalid_bundle_and_leaves_the_board_alone(tmp_path, capsys,
+                                                                       monkeypatch):
     """An invalid bundle: exit 2, one report line, no work directory, the board's files
     byte for byte as before."""
+    from roadbench import evaluate
     from roadbench.scenarios.secret import keygen
 
+    monkeypatch.setattr(evaluate, "offline_prefix", lambda: [])  # no bwrap needed here
     keygen(tmp_path / "key")
     board = tmp_path / "board"
     board.mkdir()

@@ -1,0 +1,225 @@
+"""The plugin author's whole path, from an empty directory with no repository on the path:
+build roadbench's sdist and wheel (``twine check`` passes), install the wheel alone in a
+fresh virtual environment, run the quick suite, ``new-plugin``, install it against the
+wheel (``pip install --find-links DIST``), its conformance test, ``roadbench submit``
+(refused without a licence, then a bundle whose SHA-256 is recomputed here), then
+``roadbench evaluate`` with a test key: the board shows the new estimator beside the
+built-in (checked in Chromium when it is installed), re-evaluating does nothing, a
+bundle that cannot install leaves the board unchanged.
+
+Minutes of CPU (two fresh environments, three hidden and public quick runs): ``-m ci``.
+Needs ``build`` and ``twine`` (skipped without) and pip's usual access to the packages of
+roadbench's dependencies (the index, or this machine's wheel cache)."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tarfile
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.ci
+
+
+def _traversable(path: Path) -> None:
+    """A hidden run as root drops its workers to 'nobody', who must reach the fresh
+    environment's interpreter: o+x on every ancestor (what .ci/run does for its own)."""
+    if os.geteuid() != 0:
+        return
+    for d in [path, *path.parents]:
+        if d != Path("/") and not d.stat().st_mode & 0o001:
+            d.chmod(d.stat().st_mode | 0o001)
+
+
+def _board_files(board: Path) -> dict[str, str]:
+    return {p.relative_to(board).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(board.rglob("*")) if p.is_file()}
+
+
+def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
+    pytest.importorskip("build", reason="pip install build")
+    if shutil.which("twine", path=str(Path(sys.executable).parent)) is None:
+        pytest.skip("pip install twine")
+    base = tmp_path_factory.mktemp("path")
+    _traversable(base)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "ROADBENCH_PLUGIN_MODULES",
+                        "ROADBENCH_SECRET_KEY")}
+    env["ROADBENCH_CACHE"] = str(base / "cache")
+
+    def run(cmd, cwd, ok=True, **kw):
+        r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
+                           text=True, **kw)
+        if ok:
+            assert r.returncode == 0, f"{cmd}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+        return r
+
+    # 1. sdist and wheel, twine check, what the wheel holds
+    dist = base / "dist"
+    run([sys.executable, "-m", "build", "--outdir", dist, ROOT], base)
+    wheel = next(dist.glob("roadbench-*.whl"))
+    sdist = next(dist.glob("roadbench-*.tar.gz"))
+    r = run([Path(sys.executable).parent / "twine", "check", "--strict", wheel, sdist], base)
+    assert r.stdout.count("PASSED") == 2
+    import roadbench
+
+    assert wheel.name == f"roadbench-{roadbench.__version__}-py3-none-any.whl"
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+        meta = zf.read(f"roadbench-{roadbench.__version__}.dist-info/METADATA").decode()
+    tracked = run(["git", "ls-files", "roadbench", "plugins/roadbench_baselines"], ROOT)
+    for path in tracked.stdout.split():  # every tracked module and data file is shipped
+        shipped = path.replace("plugins/", "", 1)
+        assert shipped in names, f"{path} is not in the wheel"
+    assert not any(n.startswith(("tests/", "leaderboard/")) for n in names)
+    for field in ("License-Expression: MIT", "Requires-Python: >=3.11",
+                  "Description-Content-Type: text/markdown", "Project-URL: Source",
+                  "Classifier: Programming Language :: Python :: 3.11"):
+        assert field in meta
+    with tarfile.open(sdist) as tar:
+        assert {f"roadbench-{roadbench.__version__}/{f}" for f in (
+            "LICENSE", "CHANGELOG.md", "README.md", "pyproject.toml")} <= set(tar.getnames())
+
+    # 2. the wheel alone in a fresh environment; the quick suite from an empty directory
+    venv = base / "venv"
+    run([sys.executable, "-m", "venv", venv], base)
+    py, rb = venv / "bin" / "python", venv / "bin" / "roadbench"
+    run([py, "-m", "pip", "install", "-q", wheel], base)
+    empty = base / "empty"
+    empty.mkdir()
+    r = run([py, "-c", "import roadbench, sys; print(roadbench.__file__); print(sys.path)"],
+            empty)
+    assert r.stdout.splitlines()[0].startswith(str(venv))
+    assert str(ROOT) not in r.stdout
+    run([rb, "run", "--suite", "quick", "--estimator", "mve-nominal", "--no-reference",
+         "--no-oracle", "--out", "runs/q", "--quiet", "--jobs", "2"], empty)
+    rows = pd.read_json(empty / "runs/q/results.jsonl", lines=True)
+    assert len(rows) == 5  # the quick suite's 5 scenarios
+
+    # 3. new-plugin, installed against the wheel, its conformance test
+    run([rb, "new-plugin", "my-smoother"], empty)
+    plugin = empty / "my-smoother"
+    run([py, "-m", "pip", "install", "-q", "--find-links", dist, f"{plugin}[test]"], empty)
+    r = run([rb, "list"], empty)
+    assert "entry point 'my_smoother' (roadbench-my-smoother 0.1.0)" in r.stdout
+    r = run([py, "-m", "pytest", plugin, "-q", "-p", "no:cacheprovider"], empty)
+    assert "1 passed" in r.stdout
+
+    # 4. submit: refused without a licence (one line, exit 2, no bundle), then a bundle
+    r = run([rb, "submit"], plugin, ok=False)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "a licence" in r.stderr and not (plugin / "dist").exists()
+    text = (plugin / "pyproject.toml").read_text()
+    text = text.replace('# authors = [{ name = "Your Name", email = "you@example.org" }]',
+                        'authors = [{ name = "Ada L", email = "ada@example.org" }]')
+    text = text.replace('# license = "MIT"', 'license = "MIT"')
+    (plugin / "pyproject.toml").write_text(text)
+    r = run([rb, "submit", "--jobs", "2"], plugin)
+    path = Path(plugin, re.search(r"^wrote (.+)$", r.stdout, re.M).group(1))
+    sha = re.search(r"^sha256 ([0-9a-f]{64})$", r.stdout, re.M).group(1)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == sha
+    with tarfile.open(path) as tar:
+        manifest = json.loads(tar.extractfile("manifest.json").read())
+        whl = tar.extractfile(manifest["wheel"]).read()
+    assert manifest["wheel_sha256"] == hashlib.sha256(whl).hexdigest()
+    assert (manifest["license"], manifest["contact"]) == ("MIT", "ada@example.org")
+    assert manifest["estimators"] == [{"name": "my-smoother", "version": "1", "description":
+                                       "a flat road and the nominal vehicle (skeleton)"}]
+    assert manifest["roadbench_version"] == roadbench.__version__
+    local = manifest["local_run"]["estimators"]["my-smoother"]
+    # a flat estimate: nRMSE exactly 1 (the mean-removed truth over its own RMS)
+    assert local["ok"] == 5 and local["nrmse_median"] == pytest.approx(1.0, rel=1e-6)
+
+    # 5. a board: the built-in's hidden quick run with a test key
+    key = base / "test.key"
+    fp = re.search(r"fingerprint ([0-9a-f]{16})", run([rb, "keygen", key], empty).stdout
+                   ).group(1)
+    run([rb, "run", "--secret-key", key, "--suite", "quick", "--estimator", "mve-nominal",
+         "--no-reference", "--out", base / "hidden", "--quiet", "--jobs", "2"], empty)
+    board = base / "board"
+    run([rb, "leaderboard", base / "hidden", "--publish", board], empty)
+
+    # 6. the allow-list: the wheels of the pinned set, fetched once, before evaluating
+    pins = run([py, "-c", "from roadbench.evaluate import pinned_requirements as p; "
+                "print(chr(10).join(p()))"], empty).stdout.split()
+    wheelhouse = base / "wheelhouse"
+    run([sys.executable, "-m", "pip", "download", "-q", "--only-binary", ":all:", "-d",
+         wheelhouse, *pins], base)
+
+    def evaluate(bundle):
+        return run([rb, "evaluate", bundle, "--secret-key", key, "--board", board,
+                    "--wheelhouse", wheelhouse, "--roadbench-wheel", wheel, "--suite",
+                    "quick", "--work", base / "evaluations", "--jobs", "2"], empty, ok=False)
+
+    # 7. evaluate: published beside the built-in, with provenance
+    r = evaluate(path)
+    assert r.returncode == 0 and f"bundle {sha}: published" in r.stdout, r.stdout + r.stderr
+    record = json.loads((board / "submissions" / f"{sha}.json").read_text())
+    assert record["key_fingerprint"] == fp and record["rows"] == {"my-smoother": {"ok": 5}}
+    assert f"roadbench-my-smoother=={manifest['version']}" in record["environment"]["packages"]
+    hidden = pd.read_csv(board / "hidden.csv")
+    assert sorted(hidden["estimator"].unique()) == ["mve-nominal", "my-smoother"]
+    md = (board / "LEADERBOARD.md").read_text()
+    mine = next(ln for ln in md.splitlines() if ln.startswith("| ") and "| my-smoother |" in ln)
+    assert "| 1 (1–1) |" in mine  # its hidden nRMSE: flat, so exactly 1 on every scenario
+
+    # 8. the same bundle again: nothing done, the board unchanged
+    before = _board_files(board)
+    r = evaluate(path)
+    assert r.returncode == 0 and "already-published" in r.stdout
+    assert _board_files(board) == before
+
+    # 9. a bundle whose wheel needs a package outside the allow-list: a report, no change
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("roadbench_other/__init__.py", "")
+        zf.writestr("roadbench_other-0.1.0.dist-info/METADATA",
+                    "Metadata-Version: 2.4\nName: roadbench-other\nVersion: 0.1.0\n"
+                    "Requires-Dist: not-on-the-allow-list>=1\n")
+        zf.writestr("roadbench_other-0.1.0.dist-info/WHEEL",
+                    "Wheel-Version: 1.0\nGenerator: test\nRoot-Is-Purelib: true\n"
+                    "Tag: py3-none-any\n")
+        zf.writestr("roadbench_other-0.1.0.dist-info/RECORD", "")
+    from roadbench.bundle import write_bundle
+
+    name = "roadbench_other-0.1.0-py3-none-any.whl"
+    bad = base / "other.submission.tar"
+    write_bundle(bad, {**{k: manifest[k] for k in ("author", "contact", "license",
+                                                   "roadbench_version")},
+                       "distribution": "roadbench-other", "version": "0.1.0", "wheel": name,
+                       "estimators": [{"name": "other", "version": "1"}]},
+                 {name: buf.getvalue()})
+    r = evaluate(bad)
+    assert r.returncode == 1 and "install-failed" in r.stdout
+    assert "not-on-the-allow-list" in r.stdout
+    assert _board_files(board) == before
+
+    # 10. the published page, in a browser: the new estimator beside the built-in
+    sync = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
+                if shutil.which(n)), None)
+    if exe is None:
+        pytest.skip("no chromium on PATH: the page was not checked in a browser")
+    with sync.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=["--no-sandbox"])
+        pg = b.new_page(viewport={"width": 1280, "height": 900})
+        errors = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.goto((board / "index.html").resolve().as_uri())
+        order = pg.eval_on_selector_all("#summary tbody tr",
+                                        "rs => rs.map(r => r.dataset.estimator)")
+        text = pg.inner_text("#summary")
+        b.close()
+    assert sorted(order) == ["mve-nominal", "my-smoother"] and not errors
+    assert "my-smoother" in text
