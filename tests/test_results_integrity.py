@@ -104,7 +104,9 @@ def test_the_key_is_a_hash_of_named_fields_that_old_rows_keep():
                                        "leaderboard/paper/runs"])
 def test_committed_stores_load_with_one_row_per_old_key(directory):
     """The committed stores were written with the old key (stored in each line): they
-    load with exactly one row per old key, and a resumed run finds its rows done."""
+    load with exactly one row per old key; but a
+    run of today's code does not take them as done: nothing recorded which code computed
+    them (only a release number), so they are recomputed once (roadbench._code)."""
     from roadbench.bench.runner import _base_row
     from roadbench.bench.store import fingerprint
 
@@ -115,7 +117,10 @@ def test_committed_stores_load_with_one_row_per_old_key(directory):
     scenario = Scenario.parse(row["scenario"])
     base = _base_row(scenario, row["estimator"], str(row["version"]), {},
                      fingerprint(scenario.nominal_vehicle().as_dict()))
-    assert row_key(base) in store.completed()
+    assert "code" not in row and base["code"]
+    assert row_key(base) not in store.completed()
+    assert row_key({**base, "code": None, "roadbench_version": row["roadbench_version"]}
+                   ) in store.completed()  # the control: only the code record differs
 
 
 def test_ci_check_of_the_committed_run_against_its_baseline_passes(capsys):

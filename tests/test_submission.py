@@ -336,17 +336,3 @@ def test_the_manifest_json_is_canonical(tmp_path):
     with tarfile.open(tmp_path / "b.tar") as tar:
         text = tar.extractfile("manifest.json").read().decode()
     assert text == json.dumps(json.loads(text), indent=2, sort_keys=True) + "\n"
-
-
-def test_a_release_that_changes_no_result_keeps_the_keys_of_the_earlier_one():
-    """0.2.0 changes no result: its rows key as 0.1.0's, so committed runs resume as
-    done; a release not declared equivalent keys differently."""
-    from roadbench._version import SAME_RESULTS_AS, results_version
-    from roadbench.bench.store import row_key
-
-    row = {"scenario": "A-v15-n10-u8-s0", "estimator": "mve-nominal", "version": "1",
-           "options": "{}", "vehicle_sha256": "x", "roadbench_version": "0.1.0"}
-    assert SAME_RESULTS_AS[roadbench.__version__] == "0.1.0"
-    assert results_version(roadbench.__version__) == "0.1.0"
-    assert row_key({**row, "roadbench_version": roadbench.__version__}) == row_key(row)
-    assert row_key({**row, "roadbench_version": "0.3.0"}) != row_key(row)

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from roadbench._code import code_fingerprint
 from roadbench._environment import describe as describe_environment
 from roadbench._version import __version__
 from roadbench.bench.estimator import Estimate, InvalidEstimate, validate_estimate
@@ -132,7 +133,8 @@ def _base_row(scenario: Scenario, name: str, version: str, options: dict[str, An
         "estimator": name, "version": version, "scenario": scenario.id,
         "key_fingerprint": key_fingerprint,
         "options": canonical_options(options),
-        "roadbench_version": __version__, "environment": _environment(),
+        "roadbench_version": __version__, "code": code_fingerprint(),
+        "environment": _environment(),
         "vehicle": scenario.vehicle,
         "vehicle_sha256": vehicle_sha,
         "road_class": scenario.road_class, "speed": scenario.speed,

@@ -15,7 +15,8 @@ a row that does not verify is a :class:`UnverifiedRowsError` (the checksum alone
 public, so anyone could recompute it).
 
 A row's key is a hash of everything that determines it, by content (:func:`key_fields`):
-scenario id, estimator name, version and options, roadbench version, the nominal
+scenario id, estimator name, version and options, the fingerprint of the code that
+computed it (:mod:`roadbench._code`; not the release number), the nominal
 vehicle's parameters (not its file's name) and any non-default scenario configuration.
 A rerun skips keys whose latest row has ``status == "ok"``; failures are recorded but
 never reused as results. Rows written before the key was by content (no
@@ -35,8 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-
-from roadbench._version import results_version
 
 __all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key",
            "key_fields", "RESULTS_FILE",
@@ -102,10 +101,10 @@ def _online(row: dict[str, Any], field: str) -> str | None:
 
 def key_fields(row: dict[str, Any]) -> dict[str, str]:
     """The named fields a row's key hashes: ``scenario``, ``estimator``, ``version``,
-    ``options`` (canonical JSON), ``roadbench_version`` (mapped through
-    :func:`roadbench._version.results_version`), ``vehicle`` (fingerprint of the
-    nominal vehicle's parameters) and, when present, ``scenario_config`` and (hidden
-    runs) ``key_fingerprint``.
+    ``options`` (canonical JSON), ``code`` (:func:`roadbench._code.code_fingerprint` of
+    the code that computed it; rows from before it have ``roadbench_version`` instead),
+    ``vehicle`` (fingerprint of the nominal vehicle's parameters) and, when present,
+    ``scenario_config`` and (hidden runs) ``key_fingerprint``.
 
     To extend the key, add a field here that is omitted (``None``) for the rows that
     existed before it: their keys, hence resumed runs and old stores, stay the same."""
@@ -118,8 +117,12 @@ def key_fields(row: dict[str, Any]) -> dict[str, str]:
         "estimator": str(row.get("estimator", "")),
         "version": str(row.get("version", "")),
         "options": canonical_options(row.get("options")),
-        # a release that changes no result keys its rows as the earlier one
-        "roadbench_version": results_version(str(row.get("roadbench_version", ""))),
+        # the code that computed it, by content; a row from before that record keeps
+        # its release number (so it never matches a row of fingerprinted code)
+        "code": str(row["code"]) if isinstance(row.get("code"), str) and row["code"]
+        else None,
+        "roadbench_version": None if isinstance(row.get("code"), str) and row["code"]
+        else str(row.get("roadbench_version", "")),
         "vehicle": str(vehicle),
         "scenario_config": row.get("scenario_config") or None,
         # hidden runs: the secret key's fingerprint (never the key); NaN/"" for public rows
