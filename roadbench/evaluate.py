@@ -38,8 +38,11 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlparse
+from urllib.request import url2pathname
 
 from roadbench._version import __version__
+from roadbench.bench.sandbox import SANDBOX_PATH
 from roadbench.bundle import Bundle, BundleError, canonical_name, read_bundle, sha256_hex
 
 __all__ = ["Limits", "Evaluation", "EvaluateError", "evaluate", "pinned_requirements",
@@ -159,8 +162,16 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
                       requirements: list[str], roadbench_wheel: Path, limits: Limits
                       ) -> tuple[Path | None, str]:
     """A fresh venv in ``work/venv`` with the pinned ``requirements`` and roadbench from
-    ``wheelhouse``, then the plugin's wheel from the bundle, offline, wheels only; returns
-    ``(its python, "")`` or ``(None, reason)``."""
+    ``wheelhouse`` (the trusted environment), and the plugin's wheel from the bundle with
+    the wheels it needs beyond that environment in ``work/plugin`` (the submission's
+    directory), offline, wheels only; returns ``(its python, "")`` or ``(None, reason)``.
+
+    The submission is resolved against the trusted environment (``pip install --dry-run``
+    with that environment's versions as constraints) and then unpacked with ``--target``
+    into its own directory, never into the trusted environment: a wheel's ``.pth`` file or
+    a module shadowing a dependency cannot run in the trusted process, which does not have
+    that directory on its path. Only the sandbox imports from it
+    (:data:`roadbench.bench.sandbox.SANDBOX_PATH`)."""
     log = work / "install.log"
     venv = work / "venv"
     env = _pip_env()
@@ -185,13 +196,28 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
                             text=True, env=env, timeout=limits.install_s).stdout
     constraints = work / "constraints.txt"
     constraints.write_text(frozen)
-    cmd = [str(py), "-m", "pip", "install", "--quiet", *offline, "--find-links",
-           str(bundle_dir), "-c", str(constraints), str(bundle_dir / bundle.wheel_name)]
+    if _run_logged([str(py), "-m", "pip", "check"], log, limits.install_s, env=env) != 0:
+        return None, f"the locked environment is inconsistent: {_last_error(log)}"
+    resolved = work / "resolve.json"
+    cmd = [str(py), "-m", "pip", "install", "--quiet", "--dry-run", "--report",
+           str(resolved), *offline, "--find-links", str(bundle_dir), "-c",
+           str(constraints), str(bundle_dir / bundle.wheel_name)]
     if _run_logged(cmd, log, limits.install_s, env=env) != 0:
         return None, (f"the bundle did not install offline from its own wheels and the "
                       f"allowed ones: {_last_error(log)}")
-    if _run_logged([str(py), "-m", "pip", "check"], log, limits.install_s, env=env) != 0:
-        return None, f"the environment is inconsistent after the install: {_last_error(log)}"
+    try:
+        items = json.loads(resolved.read_text())["install"]
+        wheels = [Path(url2pathname(urlparse(i["download_info"]["url"]).path))
+                  for i in items]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, "the bundle's resolution could not be read"
+    if not wheels or not all(w.suffix == ".whl" and w.is_file() for w in wheels):
+        return None, "the bundle's resolution is not a set of local wheels"
+    plugin = work / "plugin"
+    cmd = [str(py), "-m", "pip", "install", "--quiet", *offline, "--no-deps",
+           "--no-compile", "--target", str(plugin), *map(str, wheels)]
+    if _run_logged(cmd, log, limits.install_s, env=env) != 0:
+        return None, f"the bundle's wheels did not unpack: {_last_error(log)}"
     return py, ""
 
 
@@ -208,6 +234,34 @@ def offline_prefix() -> list[str]:
                             "bubblewrap (bwrap), which is not installed: apt-get install "
                             "bubblewrap")
     return [bwrap, "--unshare-net", "--dev-bind", "/", "/", "--die-with-parent", "--"]
+
+
+def confined_prefix(py: Path, read_only: list[Path], writable: Path) -> list[str]:
+    """The command prefix of the probe: bubblewrap with new user, pid, network, IPC and
+    UTS namespaces, a fresh ``/tmp``, and of the host's files only the system directories,
+    the Python installation of ``py``, ``read_only`` and the one ``writable`` directory.
+    The key, the board, the drive cache and every other path are not there."""
+    bwrap = offline_prefix()[0]
+    cmd = [bwrap, "--unshare-all", "--die-with-parent", "--new-session", "--ro-bind",
+           "/usr", "/usr"]
+    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.islink(d):
+            cmd += ["--symlink", os.readlink(d), d]
+        elif os.path.isdir(d):
+            cmd += ["--ro-bind", d, d]
+    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
+        cmd += ["--ro-bind-try", f, f]
+    cmd += ["--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp"]
+    base = Path(subprocess.run([str(py), "-I", "-c", "import sys; print(sys.base_prefix)"],
+                               capture_output=True, text=True, timeout=60,
+                               env=_pip_env()).stdout.strip() or "/usr")
+    for p in [base, *read_only]:
+        if not p.resolve().is_relative_to("/usr"):
+            cmd += ["--ro-bind", str(p.resolve()), str(p.resolve())]
+            if p.absolute() != p.resolve():
+                cmd += ["--ro-bind", str(p.resolve()), str(p.absolute())]
+    cmd += ["--bind", str(writable), str(writable), "--chdir", str(writable), "--"]
+    return cmd
 
 
 #: What runs inside the evaluation environment to discover the plugin's estimators and run
@@ -238,21 +292,22 @@ sys.stdout.write(json.dumps(out))
 
 
 def run_untrusted(argv: list[str], cwd: Path, timeout: float, memory_bytes: int,
-                  env: dict[str, str]) -> tuple[int, bytes]:
+                  env: dict[str, str], prefix: list[str] | None = None
+                  ) -> tuple[int, bytes]:
     """Run code of a bundle (``argv``, in its environment): returns ``(exit code, at most
     MAX_PROBE_OUTPUT + 1 bytes of its standard output)``; exit code 124 on timeout.
 
-    The sandbox of hidden runs plugs in here (and in :func:`run_hidden_suite`): this is
-    the only place the discovery and the conformance kit of a bundle run. Until then it is
-    a child process with no network (:func:`offline_prefix`), an address-space limit, a
-    timeout, a scrubbed environment and its own empty working directory."""
+    This is the only place the discovery and the conformance kit of a bundle run: a child
+    process under ``prefix`` (:func:`confined_prefix`; without one, :func:`offline_prefix`,
+    no network), with an address-space limit, a timeout, a scrubbed environment and its
+    own empty working directory."""
     import resource
 
     def limit() -> None:  # in the child, before exec
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
         os.setsid()
 
-    proc = subprocess.Popen([*offline_prefix(), *argv], cwd=cwd, env=env,
+    proc = subprocess.Popen([*(prefix or offline_prefix()), *argv], cwd=cwd, env=env,
                             stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             preexec_fn=limit)
@@ -282,9 +337,14 @@ def probe(py: Path, bundle: Bundle, work: Path, limits: Limits) -> str:
     the reason."""
     cwd = work / "probe"
     cwd.mkdir(exist_ok=True)
-    code, out = run_untrusted([str(py), "-I", "-c", PROBE, bundle.manifest["distribution"]],
-                              cwd, limits.probe_s, int(limits.memory_gib * 2**30),
-                              {**_child_env(work), "VIRTUAL_ENV": str(py.parent.parent)})
+    plugin = work / "plugin"
+    venv = py.parent.parent
+    env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp", "LANG": "C.UTF-8",
+           "ROADBENCH_CACHE": "/tmp/cache", "NUMBA_CACHE_DIR": "/tmp/numba",
+           "PYTHONNOUSERSITE": "1", "VIRTUAL_ENV": str(venv), "PYTHONPATH": str(plugin)}
+    code, out = run_untrusted([str(py), "-s", "-c", PROBE, bundle.manifest["distribution"]],
+                              cwd, limits.probe_s, int(limits.memory_gib * 2**30), env,
+                              confined_prefix(py, [venv, plugin], cwd))
     if code == 124:
         return f"discovery and the conformance kit took more than {limits.probe_s:g} s"
     if code != 0:
@@ -303,7 +363,21 @@ def probe(py: Path, bundle: Bundle, work: Path, limits: Limits) -> str:
                 f"the manifest declares {sorted(declared.items())}")
     if failures:
         name, why = sorted(failures.items())[0]
-        return f"{name} fails the conformance kit: {why[:300]}"
+        return f"{name} fails the conformance kit: {why[:300]}{_hint(why, limits)}"
+    return ""
+
+
+_NETWORK = re.compile(r"raised (Connection\w*Error|gaierror|socket\.\w+|URLError|"
+                      r"\w*(Timeout|Connect)\w*Error)|Errno (101|111|113|-2|-3)\b")
+
+
+def _hint(why: str, limits: Limits) -> str:
+    """What a failure of the conformance kit most likely met, in the author's terms."""
+    if _NETWORK.search(why):
+        return " (an evaluation has no network: docs/submitting.md, Limits)"
+    if "raised MemoryError" in why:
+        return (f" (the memory limit is {limits.memory_gib:g} GiB of address space per "
+                "estimate: docs/submitting.md, Limits)")
     return ""
 
 
@@ -312,8 +386,9 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
     """The official hidden run of ``names`` on ``suite`` in the evaluation environment
     (``roadbench run --secret-key``), rows in ``out``; returns ``(exit code, reason)``.
 
-    The sandbox of hidden runs plugs in here: one call that runs the estimators of the
-    bundle on the hidden tasks and writes the trusted rows. The whole run has no network
+    The trusted run has the trusted environment alone on its path; the submission's
+    directory is on the sandbox's (:data:`~roadbench.bench.sandbox.SANDBOX_PATH`), where
+    discovery and every estimate run. The whole run has no network
     (:func:`offline_prefix`)."""
     cmd = [*offline_prefix(), str(py.parent / "roadbench"), "run", "--secret-key", str(key),
            "--suite", suite,
@@ -323,10 +398,23 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
     if jobs:
         cmd += ["--jobs", str(jobs)]
     log = work / "run.log"
-    env = {**_child_env(work), "VIRTUAL_ENV": str(py.parent.parent)}
+    env = {**_child_env(work), "VIRTUAL_ENV": str(py.parent.parent),
+           SANDBOX_PATH: str(work / "plugin")}
     budget = limits.wall_s * 4 * 1000  # the run's own timeouts end every estimate first
     code = _run_logged(cmd, log, budget, env=env, cwd=work, stdin=subprocess.DEVNULL)
     return code, "" if code == 0 else f"the hidden run exited {code}: {_last_error(log)}"
+
+
+def _why_rows(rows: Any, name: str) -> str:
+    """``name: 5 × failed: the estimator exceeded its memory limit`` (the hidden rows'
+    fixed error texts, :data:`roadbench.bench.sandbox.ERRORS`, counted)."""
+    mine = rows[rows["estimator"] == name]
+    errors = mine["error"].fillna("").astype(str) if "error" in mine else None
+    if errors is None:
+        return f"{name}: {len(mine)} row(s) without a result"
+    parts = [f"{c} × {e or s}" for (s, e), c in
+             mine.assign(error=errors).groupby(["status", "error"]).size().items()]
+    return f"{name}: {', '.join(parts)}"
 
 
 # --------------------------------------------------------------------------- the board
@@ -486,7 +574,7 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
     dead = [n for n in names if counts[n].get("ok", 0) == 0]
     if dead:
         return fail("run-failed", f"no estimate of {', '.join(dead)} succeeded "
-                    f"({'; '.join(f'{n}: {counts[n]}' for n in dead)})", counts=counts)
+                    f"({'; '.join(_why_rows(new, n) for n in dead)})", counts=counts)
     freeze = subprocess.run([str(py), "-m", "pip", "freeze", "--all"], capture_output=True,
                             text=True, env=_pip_env()).stdout.split()
     record = {

@@ -19,6 +19,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import tarfile
@@ -45,6 +46,48 @@ def _traversable(path: Path) -> None:
 def _board_files(board: Path) -> dict[str, str]:
     return {p.relative_to(board).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(board.rglob("*")) if p.is_file()}
+
+
+def _bundle(base: Path, meta: dict, name: str, body: str,
+            requires: tuple[str, ...] | list[str] = ()) -> Path:
+    """A submission bundle of a one-module plugin ``roadbench-NAME`` whose estimator
+    ``NAME`` runs ``body`` then returns a flat road (a real wheel: entry point, RECORD)."""
+    import base64
+    import textwrap
+
+    from roadbench.bundle import write_bundle
+
+    mod, dist = name.replace("-", "_"), f"roadbench_{name.replace('-', '_')}-0.1.0"
+    code = "\n".join([
+        "import numpy as np", "import roadbench", "",
+        "class E(roadbench.Estimator):",
+        f"    name, version, description = {name!r}, '1', 'a failing submission'",
+        "    def estimate(self, task):",
+        textwrap.indent(textwrap.dedent(body).strip("\n") or "pass", " " * 8),
+        "        return roadbench.Estimate(profile=np.zeros((task.n_samples, 2)),",
+        "            parameters={p: getattr(task.nominal, p) for p in task.unknowns})", "",
+        "@roadbench.hookimpl", "def register_estimators(register):", "    register(E)", ""])
+    files = {
+        f"{mod}.py": code,
+        f"{dist}.dist-info/METADATA": "Metadata-Version: 2.1\nName: roadbench-"
+        f"{name}\nVersion: 0.1.0\n" + "".join(f"Requires-Dist: {r}\n" for r in requires),
+        f"{dist}.dist-info/WHEEL": "Wheel-Version: 1.0\nGenerator: test\n"
+        "Root-Is-Purelib: true\nTag: py3-none-any\n",
+        f"{dist}.dist-info/entry_points.txt": f"[roadbench]\n{mod} = {mod}\n",
+    }
+    record = "".join(
+        f"{n},sha256={base64.urlsafe_b64encode(hashlib.sha256(t.encode()).digest()).decode().rstrip('=')},{len(t.encode())}\n"  # noqa: E501
+        for n, t in files.items()) + f"{dist}.dist-info/RECORD,,\n"
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for n, t in {**files, f"{dist}.dist-info/RECORD": record}.items():
+            zf.writestr(n, t)
+    wheel = f"roadbench_{mod}-0.1.0-py3-none-any.whl"
+    out = base / f"{name}.submission.tar"
+    write_bundle(out, {**meta, "distribution": f"roadbench-{name}", "version": "0.1.0",
+                       "wheel": wheel, "estimators": [{"name": name, "version": "1"}]},
+                 {wheel: buf.getvalue()})
+    return out
 
 
 def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
@@ -180,30 +223,44 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     assert r.returncode == 0 and "already-published" in r.stdout
     assert _board_files(board) == before
 
-    # 9. a bundle whose wheel needs a package outside the allow-list: a report, no change
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w") as zf:
-        zf.writestr("roadbench_other/__init__.py", "")
-        zf.writestr("roadbench_other-0.1.0.dist-info/METADATA",
-                    "Metadata-Version: 2.4\nName: roadbench-other\nVersion: 0.1.0\n"
-                    "Requires-Dist: not-on-the-allow-list>=1\n")
-        zf.writestr("roadbench_other-0.1.0.dist-info/WHEEL",
-                    "Wheel-Version: 1.0\nGenerator: test\nRoot-Is-Purelib: true\n"
-                    "Tag: py3-none-any\n")
-        zf.writestr("roadbench_other-0.1.0.dist-info/RECORD", "")
-    from roadbench.bundle import write_bundle
+    # 9. bundles that fail: each a report naming the cause, the board byte for byte as it
+    # was (the SHA-256 of every file), no row of theirs anywhere on it
+    def refused(bundle, status, *words):
+        r = evaluate(bundle)
+        assert r.returncode == 1, r.stdout + r.stderr
+        line = r.stdout.splitlines()[0]
+        assert f": {status}: " in line, r.stdout
+        for w in words:
+            assert w in line, r.stdout
+        report = json.loads(Path(re.search(r"^report: (.+)$", r.stdout, re.M).group(1))
+                            .read_text())
+        assert report["status"] == status and report["detail"] in line
+        assert _board_files(board) == before
+        return line
 
-    name = "roadbench_other-0.1.0-py3-none-any.whl"
-    bad = base / "other.submission.tar"
-    write_bundle(bad, {**{k: manifest[k] for k in ("author", "contact", "license",
-                                                   "roadbench_version")},
-                       "distribution": "roadbench-other", "version": "0.1.0", "wheel": name,
-                       "estimators": [{"name": "other", "version": "1"}]},
-                 {name: buf.getvalue()})
-    r = evaluate(bad)
-    assert r.returncode == 1 and "install-failed" in r.stdout
-    assert "not-on-the-allow-list" in r.stdout
-    assert _board_files(board) == before
+    meta = {k: manifest[k] for k in ("author", "contact", "license", "roadbench_version")}
+    # a dependency outside the allow-list: it does not install
+    refused(_bundle(base, meta, "other", "", requires=["not-on-the-allow-list>=1"]),
+            "install-failed", "not-on-the-allow-list")
+    # the network: a listener on this host sees no connection, the report says why
+    with socket.create_server(("127.0.0.1", 0)) as listener:
+        listener.settimeout(0)
+        port = listener.getsockname()[1]
+        refused(_bundle(base, meta, "phone-home", f"""
+        import socket
+        socket.create_connection(("127.0.0.1", {port}), timeout=5).sendall(b"truth?")
+        """), "conformance-failed", "phone-home fails the conformance kit",
+                "ConnectionRefusedError", "no network")
+        with pytest.raises(BlockingIOError):
+            listener.accept()
+    # memory: within the limit on the conformance kit's 800-sample drive, beyond it (an
+    # address space of 7 GiB, over the default 6 GiB) on every hidden drive
+    line = refused(_bundle(base, meta, "memory-hog", """
+        if task.n_samples > 1000:
+            np.empty(7 * 2**30, dtype=np.uint8)
+        """), "run-failed", "no estimate of memory-hog succeeded",
+                   "5 × failed: the estimator exceeded its memory limit")
+    assert "ok" not in line
 
     # 10. the published page, in a browser: the new estimator beside the built-in
     sync = pytest.importorskip("playwright.sync_api", reason="pip install playwright")

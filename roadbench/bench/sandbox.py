@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
-           "DiscoveredEstimator", "check_outside_view"]
+           "DiscoveredEstimator", "check_outside_view", "SANDBOX_PATH", "sandbox_path"]
 
 INSTALL_HINT = ("a hidden run sandboxes every estimate with bubblewrap (bwrap), which is "
                 "not installed: apt-get install bubblewrap")
@@ -116,13 +116,27 @@ def _top_level_roots() -> set[str]:
     return roots
 
 
+#: Directories of plugins that only a sandbox imports from (``os.pathsep``-separated; a
+#: submission's installed wheels, ``roadbench evaluate``): bound read-only and put first
+#: on the sandbox's import path, never on the trusted process's.
+SANDBOX_PATH = "ROADBENCH_SANDBOX_PATH"
+
+
+def sandbox_path() -> list[str]:
+    """The absolute directories of :data:`SANDBOX_PATH` that exist."""
+    return [os.path.realpath(e) for e in os.environ.get(SANDBOX_PATH, "").split(os.pathsep)
+            if e and os.path.isdir(e)]
+
+
 def view() -> list[str]:
     """The host directories a sandbox sees read-only (besides ``/usr`` and the kernel
     copy): the Python installation and virtual environment, the import roots of roadbench
-    and of the plugins and every absolute ``PYTHONPATH`` entry; nested ones dropped."""
+    and of the plugins, every absolute ``PYTHONPATH`` entry and the :data:`SANDBOX_PATH`
+    directories; nested ones dropped."""
     paths = {os.path.realpath(sys.base_prefix), os.path.realpath(sys.prefix),
              str(Path(sys.prefix).absolute())}
     paths |= _top_level_roots()
+    paths |= set(sandbox_path())
     paths |= {os.path.realpath(e) for e in os.environ.get("PYTHONPATH", "").split(
         os.pathsep) if e and os.path.isdir(e)}
     paths = {p for p in paths if os.path.isdir(p) and not p.startswith("/usr/")}
@@ -189,8 +203,8 @@ def _env(manifest: dict[str, str]) -> dict[str, str]:
     for k, v in os.environ.items():
         if k.startswith("NUMBA_") and k != "NUMBA_CACHE_DIR":
             env[k] = v
-    entries = [os.path.abspath(e) for e in os.environ.get("PYTHONPATH", "").split(
-        os.pathsep) if e]
+    entries = [*sandbox_path(), *(os.path.abspath(e) for e in os.environ.get(
+        "PYTHONPATH", "").split(os.pathsep) if e)]
     if os.environ.get("ROADBENCH_PLUGIN_MODULES", "").strip():
         entries.append(os.getcwd())  # where an unpackaged plugin module is looked for
     if entries:
