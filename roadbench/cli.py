@@ -531,7 +531,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     key = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
     if not key:
         raise UsageError("give --secret-key FILE (or set ROADBENCH_SECRET_KEY)")
-    result = evaluate(args.bundle, key, args.board, work=args.work, suite=args.suite,
+    result = evaluate(args.bundle, key, args.board, store=args.store, first=args.first,
+                      work=args.work, suite=args.suite,
                       wheelhouse=args.wheelhouse, lock=args.lock,
                       roadbench_wheel=args.roadbench_wheel, jobs=args.jobs,
                       season=args.season,
@@ -758,6 +759,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--board", metavar="DIR", required=True,
                     help="the published board (e.g. leaderboard/): its hidden.csv and "
                     "baseline.csv are read, and it is re-published")
+    ev.add_argument("--store", metavar="DIR", required=True,
+                    help="the season's hidden results, kept private (a run directory of "
+                    "roadbench run --secret-key): the board is re-published from it and the "
+                    "new rows are added to it")
     ev.add_argument("--wheelhouse", metavar="DIR", required=True,
                     help="the allowed wheels: the lock's, and any dependency a plugin may use")
     ev.add_argument("--roadbench-wheel", metavar="F.whl", required=True,
@@ -767,6 +772,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "tree; without one, the pins of this environment)")
     ev.add_argument("--suite", default="standard", metavar="NAME",
                     help="the official suite (default standard)")
+    ev.add_argument("--first", type=_positive(int), default=None, metavar="N",
+                    help="a trial evaluation on the suite's first N scenarios only (the "
+                    "official one is the whole suite)")
     ev.add_argument("--season", default=None, help="a name of the season (default: the "
                     "key's fingerprint)")
     ev.add_argument("--work", metavar="DIR", default=None,

@@ -382,7 +382,8 @@ def _hint(why: str, limits: Limits) -> str:
 
 
 def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Path,
-                     work: Path, limits: Limits, jobs: int | None = None) -> tuple[int, str]:
+                     work: Path, limits: Limits, jobs: int | None = None,
+                     scenarios: list[str] | None = None) -> tuple[int, str]:
     """The official hidden run of ``names`` on ``suite`` in the evaluation environment
     (``roadbench run --secret-key``), rows in ``out``; returns ``(exit code, reason)``.
 
@@ -391,7 +392,8 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
     discovery and every estimate run. The whole run has no network
     (:func:`offline_prefix`)."""
     cmd = [*offline_prefix(), str(py.parent / "roadbench"), "run", "--secret-key", str(key),
-           "--suite", suite,
+           *(["--suite", suite] if scenarios is None else
+             [a for i in scenarios for a in ("--scenario", i)]),
            *[a for n in names for a in ("--estimator", n)], "--no-reference", "--no-oracle",
            "--timeout", f"{limits.wall_s:g}", "--memory-limit", f"{limits.memory_gib:g}",
            "--out", str(out), "--quiet"]
@@ -418,13 +420,18 @@ def _why_rows(rows: Any, name: str) -> str:
 
 
 # --------------------------------------------------------------------------- the board
-def _board_frames(board: Path):
+def _board_frames(board: Path, store: Path, key: Any):
+    """The rows the board is published from: its public rows (``baseline.csv``) and the
+    season's hidden rows, read from the private ``store`` (verified under ``key``)."""
     import pandas as pd
 
     from roadbench.bench.leaderboard import load_results
+    from roadbench.bench.store import RESULTS_FILE
 
-    frames = [load_results(board / f) for f in ("hidden.csv", "baseline.csv")
-              if (board / f).is_file()]
+    frames = [load_results(board / "baseline.csv")] if (board / "baseline.csv").is_file() \
+        else []
+    if (store / RESULTS_FILE).is_file():
+        frames.append(load_results(store, secret=key))
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
@@ -457,6 +464,37 @@ def _publish_or_restore(board: Path, df: Any, backup: Path, publish: Any) -> Non
         raise
 
 
+def _add_to_store(store: Path, rows: list[dict], key: Any, board: Path, backup: Path
+                  ) -> None:
+    """Append the new hidden ``rows`` to the season's store and read it back verified;
+    if that fails, the store and the board (from ``backup``) are put back as they were
+    and the error re-raised."""
+    from roadbench.bench.store import RESULTS_FILE, ResultsStore
+
+    path = store / RESULTS_FILE
+    before = path.read_bytes() if path.is_file() else None
+    try:
+        out = ResultsStore(store, secret=key)
+        for row in rows:
+            out.append(row)
+        ResultsStore(store, secret=key).read()
+    except BaseException:
+        if before is None:
+            path.unlink(missing_ok=True)
+        else:
+            path.write_bytes(before)
+        for f in board.iterdir():
+            if f.is_file() and not (backup / f.name).exists():
+                f.unlink()
+        for f in backup.iterdir():
+            if f.is_file():
+                shutil.copy2(f, board / f.name)
+        if (backup / "plots").is_dir():
+            shutil.rmtree(board / "plots", ignore_errors=True)
+            shutil.copytree(backup / "plots", board / "plots")
+        raise
+
+
 def _record_path(board: Path, sha: str) -> Path:
     return board / SUBMISSIONS / f"{sha}.json"
 
@@ -471,11 +509,17 @@ def _find_record(board: Path, sha: str, fingerprint: str, suite: str) -> dict | 
 
 
 def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *,
+             store: str | Path | None = None, first: int | None = None,
              work: str | Path | None = None, suite: str = "standard",
              wheelhouse: str | Path | None = None, lock: str | Path | None = None,
              roadbench_wheel: str | Path | None = None, limits: Limits | None = None,
              jobs: int | None = None, season: str | None = None) -> Evaluation:
     """Evaluate a submission bundle and publish it on ``board`` (module docstring).
+
+    ``store`` is the season's hidden results (a run directory of ``roadbench run
+    --secret-key``, kept private: the board publishes aggregates only); the new rows are
+    added to it once the board is published. ``first`` evaluates the first ``first``
+    scenarios of ``suite`` only (a trial evaluation; the official one is the whole suite).
     ``EvaluateError`` for bad input (before any work); every other failure is the
     returned :class:`Evaluation`'s status."""
     from roadbench.scenarios.secret import SecretKey
@@ -502,11 +546,25 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         raise EvaluateError(f"--roadbench-wheel {roadbench_wheel} is not a file (python -m "
                             "build gives one)")
     roadbench_wheel = Path(roadbench_wheel).resolve()
-    from roadbench.scenarios.suites import SUITES
+    from roadbench.scenarios.suites import SUITES, suite_ids
 
     if suite not in SUITES:
         raise EvaluateError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")
-    df = _board_frames(board)
+    if store is None or not Path(store).is_dir():
+        raise EvaluateError(f"--store {store} is not a directory (the season's hidden "
+                            "results: roadbench run --secret-key KEY --out DIR)")
+    store = Path(store).resolve()
+    ids = suite_ids(suite)
+    if first is not None:
+        if not 1 <= first <= len(ids):
+            raise EvaluateError(f"--first {first}: the suite {suite!r} has {len(ids)} "
+                                "scenarios")
+        ids = ids[:first]
+    scope = suite if first is None else f"{suite}[:{first}]"
+    try:
+        df = _board_frames(board, store, key)
+    except (ValueError, OSError) as exc:
+        raise EvaluateError(f"the board or its store cannot be read: {exc}") from None
     prints = _board_fingerprints(df)
     if prints and prints != [key.fingerprint]:
         raise EvaluateError(f"the board {board} is the season of key {prints[0]}; this key "
@@ -517,7 +575,7 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         sha = sha256_hex(Path(bundle_path).read_bytes()) if Path(bundle_path).is_file() and \
             Path(bundle_path).stat().st_size < 2**30 else ""
         return Evaluation("invalid-bundle", sha, str(exc))
-    done = _find_record(board, bundle.sha256, key.fingerprint, suite)
+    done = _find_record(board, bundle.sha256, key.fingerprint, scope)
     if done is not None:
         return Evaluation("already-published", bundle.sha256,
                           f"published on {done.get('evaluated_utc', '?')}: nothing done",
@@ -556,14 +614,20 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         return fail("conformance-failed", why)
     run_dir = work / "run"
     code, why = run_hidden_suite(py, names, Path(key_path).resolve(), suite, run_dir, work,
-                                 limits, jobs)
+                                 limits, jobs, None if first is None else ids)
     if code != 0:
         return fail("run-failed", why)
     import pandas as pd
 
     from roadbench.bench.leaderboard import load_results, publish
+    from roadbench.bench.store import ResultsStore, UnverifiedRowsError
 
-    rows = load_results(run_dir)
+    try:
+        rows = load_results(run_dir, secret=key)
+        raw = [r for r in ResultsStore(run_dir, secret=key).latest().values()
+               if r.get("estimator") in names]
+    except (ValueError, OSError, UnverifiedRowsError) as exc:
+        return fail("run-failed", f"the hidden run's rows do not verify: {exc}")
     new = rows[rows["estimator"].isin(names)].reset_index(drop=True)
     counts = {n: {str(s): int(c) for s, c in new[new["estimator"] == n]["status"]
                   .value_counts().items()} for n in names}
@@ -587,7 +651,8 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         "wheel_sha256": sha256_hex(bundle.files[bundle.wheel_name]),
         "key_fingerprint": key.fingerprint,
         "season": season or key.fingerprint,
-        "suite": suite,
+        "suite": scope,
+        "scenarios": len(ids),
         "rows": counts,
         "limits": asdict(limits),
         "environment": {"roadbench": __version__, "python": platform.python_version(),
@@ -598,6 +663,7 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
     }
     _publish_or_restore(board, pd.concat([df, new], ignore_index=True), work / "board-before",
                         publish)
+    _add_to_store(store, raw, key, board, work / "board-before")
     p = _record_path(board, bundle.sha256)
     p.parent.mkdir(exist_ok=True)
     tmp = p.with_name(p.name + ".part")

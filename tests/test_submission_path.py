@@ -184,14 +184,22 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     # a flat estimate: nRMSE exactly 1 (the mean-removed truth over its own RMS)
     assert local["ok"] == 5 and local["nrmse_median"] == pytest.approx(1.0, rel=1e-6)
 
-    # 5. a board: the built-in's hidden quick run with a test key
+    # 5. a board: the built-in's hidden run of the season's first 16 scenarios (enough
+    # for the board to publish its aggregates: season.MIN_CELL) with a test key; the
+    # per-row results stay in the private store, the board holds aggregates only
+    from roadbench.bench.season import MIN_CELL
+    from roadbench.scenarios.suites import suite_ids
+
+    ids = suite_ids("standard")[:MIN_CELL]
     key = base / "test.key"
     fp = re.search(r"fingerprint ([0-9a-f]{16})", run([rb, "keygen", key], empty).stdout
                    ).group(1)
-    run([rb, "run", "--secret-key", key, "--suite", "quick", "--estimator", "mve-nominal",
-         "--no-reference", "--out", base / "hidden", "--quiet", "--jobs", "2"], empty)
+    store = base / "season"
+    run([rb, "run", "--secret-key", key, *[a for i in ids for a in ("--scenario", i)],
+         "--estimator", "mve-nominal", "--no-reference", "--no-oracle", "--out", store,
+         "--quiet", "--jobs", "2"], empty)
     board = base / "board"
-    run([rb, "leaderboard", base / "hidden", "--publish", board], empty)
+    run([rb, "leaderboard", store, "--secret-key", key, "--publish", board], empty)
 
     # 6. the allow-list: the wheels of the pinned set, fetched once, before evaluating
     pins = run([py, "-c", "from roadbench.evaluate import pinned_requirements as p; "
@@ -200,25 +208,41 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     run([sys.executable, "-m", "pip", "download", "-q", "--only-binary", ":all:", "-d",
          wheelhouse, *pins], base)
 
-    def evaluate(bundle):
+    def evaluate(bundle, first=MIN_CELL):
         return run([rb, "evaluate", bundle, "--secret-key", key, "--board", board,
-                    "--wheelhouse", wheelhouse, "--roadbench-wheel", wheel, "--suite",
-                    "quick", "--work", base / "evaluations", "--jobs", "2"], empty, ok=False)
+                    "--store", store, "--wheelhouse", wheelhouse, "--roadbench-wheel", wheel,
+                    "--suite", "standard", "--first", first, "--work", base / "evaluations",
+                    "--jobs", "2"], empty, ok=False)
 
     # 7. evaluate: published beside the built-in, with provenance
     r = evaluate(path)
     assert r.returncode == 0 and f"bundle {sha}: published" in r.stdout, r.stdout + r.stderr
     record = json.loads((board / "submissions" / f"{sha}.json").read_text())
-    assert record["key_fingerprint"] == fp and record["rows"] == {"my-smoother": {"ok": 5}}
+    assert record["key_fingerprint"] == fp
+    assert record["rows"] == {"my-smoother": {"ok": MIN_CELL}}
+    assert record["suite"] == f"standard[:{MIN_CELL}]" and record["scenarios"] == MIN_CELL
     assert f"roadbench-my-smoother=={manifest['version']}" in record["environment"]["packages"]
-    hidden = pd.read_csv(board / "hidden.csv")
-    assert sorted(hidden["estimator"].unique()) == ["mve-nominal", "my-smoother"]
+    from roadbench.bench.leaderboard import load_results
+    from roadbench.scenarios.secret import SecretKey
+
+    rows = load_results(store, secret=SecretKey.load(key))  # the store verifies
+    assert rows.groupby("estimator")["scenario"].nunique().to_dict() == {
+        "mve-nominal": MIN_CELL, "my-smoother": MIN_CELL}
+    assert not (board / "hidden.csv").exists()  # aggregates only
+    summary = pd.read_csv(board / "summary.csv").set_index("estimator")
+    assert set(summary.index) == {"mve-nominal", "my-smoother"}
+    # a flat estimate's nRMSE is exactly 1 on every scenario (the mean-removed truth over
+    # its own RMS), so its median and both bounds of its interval are 1
+    assert summary.loc["my-smoother", ["nrmse_median", "nrmse_median_lo",
+                                       "nrmse_median_hi"]].tolist() == [1, 1, 1]
+    builtin = float(summary.loc["mve-nominal", "nrmse_median"])
+    assert 0 < builtin < 10 and builtin != 1
     md = (board / "LEADERBOARD.md").read_text()
-    mine = next(ln for ln in md.splitlines() if ln.startswith("| ") and "| my-smoother |" in ln)
-    assert "| 1 (1–1) |" in mine  # its hidden nRMSE: flat, so exactly 1 on every scenario
+    assert "| my-smoother |" in md and "| mve-nominal |" in md
 
     # 8. the same bundle again: nothing done, the board unchanged
     before = _board_files(board)
+    stored = hashlib.sha256((store / "results.jsonl").read_bytes()).hexdigest()
     r = evaluate(path)
     assert r.returncode == 0 and "already-published" in r.stdout
     assert _board_files(board) == before
@@ -226,7 +250,7 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     # 9. bundles that fail: each a report naming the cause, the board byte for byte as it
     # was (the SHA-256 of every file), no row of theirs anywhere on it
     def refused(bundle, status, *words):
-        r = evaluate(bundle)
+        r = evaluate(bundle, first=2)
         assert r.returncode == 1, r.stdout + r.stderr
         line = r.stdout.splitlines()[0]
         assert f": {status}: " in line, r.stdout
@@ -236,6 +260,7 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
                             .read_text())
         assert report["status"] == status and report["detail"] in line
         assert _board_files(board) == before
+        assert hashlib.sha256((store / "results.jsonl").read_bytes()).hexdigest() == stored
         return line
 
     meta = {k: manifest[k] for k in ("author", "contact", "license", "roadbench_version")}
@@ -259,10 +284,11 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
         if task.n_samples > 1000:
             np.empty(7 * 2**30, dtype=np.uint8)
         """), "run-failed", "no estimate of memory-hog succeeded",
-                   "5 × failed: the estimator exceeded its memory limit")
+                   "2 × failed: the estimator exceeded its memory limit")
     assert "ok" not in line
 
-    # 10. the published page, in a browser: the new estimator beside the built-in
+    # 10. the published page, in a browser: the new estimator and its hidden figures
+    # beside the built-in's, and no per-scenario value
     sync = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
                 if shutil.which(n)), None)
@@ -274,9 +300,15 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
         errors = []
         pg.on("pageerror", lambda e: errors.append(str(e)))
         pg.goto((board / "index.html").resolve().as_uri())
-        order = pg.eval_on_selector_all("#summary tbody tr",
-                                        "rs => rs.map(r => r.dataset.estimator)")
-        text = pg.inner_text("#summary")
+        table = pg.eval_on_selector(
+            "table", "t => [...t.rows].map(r => [...r.cells].map(c => c.innerText.trim()))")
+        text = pg.inner_text("body")
         b.close()
-    assert sorted(order) == ["mve-nominal", "my-smoother"] and not errors
-    assert "my-smoother" in text
+    assert not errors
+    head = table[0]
+    body = {r[head.index("estimator")]: dict(zip(head, r, strict=True)) for r in table[1:]}
+    assert set(body) == {"mve-nominal", "my-smoother"}
+    assert body["my-smoother"]["nrmse_median"] == "1"
+    assert float(body["mve-nominal"]["nrmse_median"]) == pytest.approx(builtin, rel=1e-2)
+    assert body["my-smoother"]["scenarios"] == str(MIN_CELL)
+    assert fp in text and not any(i in text for i in ids)
