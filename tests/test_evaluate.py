@@ -22,7 +22,7 @@ import pytest
 from roadbench import evaluate as ev
 from roadbench.bench.store import ResultsStore
 from roadbench.bundle import write_bundle
-from roadbench.scenarios.secret import keygen
+from roadbench.scenarios.secret import SecretKey, keygen
 
 ROOT = Path(__file__).resolve().parent.parent
 N = 16  # scenarios of the small board
@@ -33,11 +33,19 @@ def _board_files(board: Path) -> dict[str, str]:
             for p in sorted(board.rglob("*")) if p.is_file()}
 
 
+def _store(directory: Path, rows: pd.DataFrame, key) -> None:
+    """``rows`` written as a hidden run's store of ``key`` (HMAC'd)."""
+    store = ResultsStore(directory, secret=key)
+    for _, r in rows.iterrows():
+        store.append({k: (None if isinstance(v, float) and v != v else v)
+                      for k, v in r.to_dict().items()})
+
+
 @pytest.fixture(scope="module")
 def base_board(tmp_path_factory):
-    """A board of the committed hidden rows of mve-nominal and ekf-augmented on N
-    scenarios, re-keyed to a test key (its hidden.csv, and a page standing in for the
-    published files, which evaluate reads none of): (key, board directory, its rows)."""
+    """The committed hidden rows of mve-nominal and ekf-augmented on N scenarios,
+    re-keyed to a test key, as the season's private store, and a board standing in for
+    the published files (evaluate reads none of them): (key, board, store, its rows)."""
     tmp = tmp_path_factory.mktemp("base")
     key = keygen(tmp / "key")
     hidden = pd.read_csv(ROOT / "leaderboard" / "hidden.csv")
@@ -45,24 +53,26 @@ def base_board(tmp_path_factory):
     rows = hidden[hidden["estimator"].isin(["mve-nominal", "ekf-augmented"])
                   & hidden["scenario"].isin(ids)].copy()
     rows["key_fingerprint"] = key.fingerprint
+    _store(tmp / "store", rows, key)
     board = tmp / "board"
     board.mkdir()
-    rows.to_csv(board / "hidden.csv", index=False)
     (board / "index.html").write_text("<html>the board as published before</html>")
     (board / "plots").mkdir()
     (board / "plots" / "a.png").write_bytes(b"png before")
-    return key, board, rows
+    return key, board, tmp / "store", rows
 
 
 @pytest.fixture
 def setup(tmp_path, base_board):
-    """(key, board, bundle, wheelhouse, roadbench wheel, rows): a copy of the base board,
-    a bundle of a stand-in wheel, an empty wheelhouse."""
+    """(key, board, bundle, wheelhouse, roadbench wheel, rows): a copy of the base board
+    and of its store (``tmp_path/"store"``), a bundle of a stand-in wheel, an empty
+    wheelhouse."""
     import shutil
 
-    key, base, rows = base_board
+    key, base, base_store, rows = base_board
     board = tmp_path / "board"
     shutil.copytree(base, board)
+    shutil.copytree(base_store, tmp_path / "store")
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
         zf.writestr("my_smoother/__init__.py", "")
@@ -91,9 +101,9 @@ def _stand_ins(monkeypatch, rows, status="ok", install="", probe=""):
         calls.append("probe")
         return probe
 
-    def run(py, names, key, suite, out, work, limits, jobs=None):
+    def run(py, names, key, suite, out, work, limits, jobs=None, scenarios=None):
         calls.append("run")
-        store = ResultsStore(out)
+        store = ResultsStore(out, secret=SecretKey.load(key))
         for _, r in rows[rows["estimator"] == "mve-nominal"].iterrows():
             row = {k: (None if isinstance(v, float) and v != v else v)
                    for k, v in r.to_dict().items()}
@@ -111,8 +121,13 @@ def _stand_ins(monkeypatch, rows, status="ok", install="", probe=""):
 
 def _evaluate(setup, tmp_path):
     key, board, bundle, wh, rb, _ = setup
-    return ev.evaluate(bundle, key.path, board, work=tmp_path / "work", wheelhouse=wh,
-                       roadbench_wheel=rb, lock=tmp_path / "no-lock.txt")
+    return ev.evaluate(bundle, key.path, board, store=tmp_path / "store",
+                       work=tmp_path / "work", wheelhouse=wh, roadbench_wheel=rb,
+                       lock=tmp_path / "no-lock.txt")
+
+
+def _store_sha(tmp_path: Path) -> str:
+    return hashlib.sha256((tmp_path / "store" / "results.jsonl").read_bytes()).hexdigest()
 
 
 @pytest.mark.ci  # one publication of the board: 14 s
@@ -130,20 +145,30 @@ def test_a_good_bundle_is_published_with_its_provenance_then_never_rerun(
     assert record["estimators"] == [{"name": "my-smoother", "version": "1"}]
     assert record["environment"]["lock"] is None and "numpy" in " ".join(
         record["environment"]["pinned"])
-    hidden = pd.read_csv(board / "hidden.csv")
-    assert (hidden["estimator"] == "my-smoother").sum() == N
-    assert set(hidden["key_fingerprint"]) == {key.fingerprint}
+    # the store holds the new rows (verified under the key), the board aggregates only
+    from roadbench.bench.leaderboard import load_results
+
+    stored = load_results(tmp_path / "store", secret=key)
+    assert (stored["estimator"] == "my-smoother").sum() == N
+    assert set(stored["key_fingerprint"]) == {key.fingerprint}
+    assert not (board / "hidden.csv").exists()
+    summary = pd.read_csv(board / "summary.csv")
+    assert set(summary["estimator"]) == {"mve-nominal", "ekf-augmented", "my-smoother"}
+    # the stand-in's rows are mve-nominal's: the same aggregates under the new name
+    same = summary.set_index("estimator").loc[["mve-nominal", "my-smoother"],
+                                               "nrmse_median"]
+    assert same.iloc[0] == same.iloc[1]
     board_md = (board / "LEADERBOARD.md").read_text()
     assert "| my-smoother |" in board_md and "| mve-nominal |" in board_md
     # the author's email is not published anywhere on the board
     assert not any("ada.secret" in p.read_text(errors="replace")
                    for p in board.rglob("*") if p.suffix in (".md", ".csv", ".html", ".json"))
     # the same bundle again: nothing runs, nothing changes
-    before = _board_files(board)
+    before, store = _board_files(board), _store_sha(tmp_path)
     calls.clear()
     again = _evaluate(setup, tmp_path)
     assert again.status == "already-published" and calls == []
-    assert _board_files(board) == before
+    assert _board_files(board) == before and _store_sha(tmp_path) == store
 
 
 @pytest.mark.parametrize("failure, status, detail", [
@@ -154,7 +179,7 @@ def test_a_good_bundle_is_published_with_its_provenance_then_never_rerun(
 def test_a_failing_bundle_gets_a_report_and_the_board_is_unchanged(
         setup, tmp_path, monkeypatch, failure, status, detail):
     *_, board, _, _, _, rows = (None, *setup)
-    before = _board_files(board)
+    before, store = _board_files(board), _store_sha(tmp_path)
     _stand_ins(monkeypatch, rows, status="timeout" if failure == "timeout" else "ok",
                install=detail if failure == "install" else "",
                probe=detail if failure == "probe" else "")
@@ -162,14 +187,15 @@ def test_a_failing_bundle_gets_a_report_and_the_board_is_unchanged(
     assert result.status == status and detail in result.detail
     if failure == "timeout":
         assert result.counts == {"my-smoother": {"timeout": N}}
-    assert _board_files(board) == before
+        assert f"my-smoother: {N} × timeout: exceeded the run's --timeout" in result.detail
+    assert _board_files(board) == before and _store_sha(tmp_path) == store
     report = json.loads((result.work / "report.json").read_text())
     assert report["status"] == status and detail in report["detail"]
 
 
 def test_a_publication_that_fails_midway_restores_the_board(setup, tmp_path, monkeypatch):
     *_, board, _, _, _, rows = (None, *setup)
-    before = _board_files(board)
+    before, store = _board_files(board), _store_sha(tmp_path)
     _stand_ins(monkeypatch, rows)
     from roadbench.bench import leaderboard
 
@@ -183,26 +209,48 @@ def test_a_publication_that_fails_midway_restores_the_board(setup, tmp_path, mon
     monkeypatch.setattr(leaderboard, "publish", broken)
     with pytest.raises(OSError, match="disk full"):
         _evaluate(setup, tmp_path)
-    assert _board_files(board) == before
+    assert _board_files(board) == before and _store_sha(tmp_path) == store
     monkeypatch.setattr(leaderboard, "publish", real)
+
+
+def test_a_store_that_fails_to_take_the_rows_restores_board_and_store(
+        setup, tmp_path, monkeypatch):
+    *_, board, _, _, _, rows = (None, *setup)
+    before, store = _board_files(board), _store_sha(tmp_path)
+    _stand_ins(monkeypatch, rows)
+    real = ResultsStore.append
+    seen = []
+
+    def failing(self, row):
+        if Path(self.directory).resolve() == (tmp_path / "store").resolve():
+            seen.append(row)
+            if len(seen) > 3:  # part of the rows are in when it fails
+                raise OSError("disk full")
+        real(self, row)
+
+    monkeypatch.setattr(ResultsStore, "append", failing)
+    with pytest.raises(OSError, match="disk full"):
+        _evaluate(setup, tmp_path)
+    assert _board_files(board) == before and _store_sha(tmp_path) == store
 
 
 def test_a_key_of_another_season_is_refused_before_any_work(setup, tmp_path, monkeypatch):
     key, board, bundle, wh, rb, rows = setup
     calls = _stand_ins(monkeypatch, rows)
     other = keygen(tmp_path / "other")
-    with pytest.raises(ev.EvaluateError, match=f"season of key {key.fingerprint}"):
-        ev.evaluate(bundle, other.path, board, work=tmp_path / "work", wheelhouse=wh,
-                    roadbench_wheel=rb)
+    with pytest.raises(ev.EvaluateError, match=f"of key {key.fingerprint}, not of the "
+                       f"given key {other.fingerprint}"):
+        ev.evaluate(bundle, other.path, board, store=tmp_path / "store",
+                    work=tmp_path / "work", wheelhouse=wh, roadbench_wheel=rb)
     assert calls == [] and not (tmp_path / "work").exists()
 
 
 def test_an_estimator_name_already_on_the_board_is_refused(setup, tmp_path, monkeypatch):
     key, board, bundle, wh, rb, rows = setup
     _stand_ins(monkeypatch, rows)
-    hidden = pd.read_csv(board / "hidden.csv")
-    hidden.loc[hidden["estimator"] == "ekf-augmented", "estimator"] = "my-smoother"
-    hidden.to_csv(board / "hidden.csv", index=False)
+    clash = rows[rows["estimator"] == "ekf-augmented"].head(1).assign(
+        estimator="my-smoother")
+    _store(tmp_path / "store", clash, key)
     result = _evaluate(setup, tmp_path)
     assert result.status == "invalid-bundle" and "already on the board" in result.detail
 
