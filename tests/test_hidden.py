@@ -260,3 +260,39 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     # a public worker keeps the in-tree cache (no private copy)
     assert "NUMBA_CACHE_DIR" not in _child_env(tmp_path / "pub", sandbox=False) or \
         os.environ.get("NUMBA_CACHE_DIR")
+
+
+@pytest.mark.ci
+def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
+    """The hidden drives simulated in the parent (one job), ahead in a pool of trusted
+    processes (two jobs) and on the workers of a 2-worker Dask ``LocalCluster`` give the
+    same rows bit for bit; on Dask too every estimate is sandboxed (each worker's own
+    sandbox): the cheats that read the truth from a process or a file still lose."""
+    reason = _sandbox_reason()
+    if reason:
+        pytest.skip(reason)
+    pytest.importorskip("dask.distributed", reason="pip install 'roadbench[dask]'")
+    env = dict(os.environ, ROADBENCH_PLUGIN_MODULES="roadbench_cheats",
+               ROADBENCH_CACHE=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    cheats = ["cheat-proc", "cheat-self", "cheat-files"]
+    ids = [SCN, "B-v5-n10-u8-s1", "C-v25-n5-u5-s0"]
+    common = [a for i in ids for a in ("--scenario", i)] + [
+        a for n in ["mve-nominal", *cheats] for a in ("--estimator", n)] + [
+        "--quiet", "--no-reference", "--secret-key", str(key.path)]
+    runs = {}
+    for name, extra in (("serial", ["--jobs", "1"]), ("pool", ["--jobs", "2"]),
+                        ("dask", ["--jobs", "2", "--executor", "dask"])):
+        rows = _run([*common, *extra, "--out", str(tmp_path / name)], env)
+        runs[name] = {(r["estimator"], r["scenario"]): r for r in rows}
+    naive = {k: r for k, r in runs["serial"].items() if k[0] == "mve-nominal"}
+    assert len(naive) == len(ids) and all(r["status"] == "ok" for r in naive.values())
+    for name in ("pool", "dask"):
+        for k, r in naive.items():  # the same drive, the same estimate: bit for bit
+            assert runs[name][k]["status"] == "ok"
+            assert runs[name][k]["nrmse"] == r["nrmse"], (name, k)
+            assert runs[name][k]["param_error_pct"] == r["param_error_pct"], (name, k)
+    for (est, scn), r in runs["dask"].items():
+        if est in cheats:
+            floor = naive[("mve-nominal", scn)]["nrmse"]
+            assert r["status"] != "ok" or r["nrmse"] >= floor * (1 - 1e-6), (est, scn)

@@ -98,7 +98,7 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     _traversable(base)
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONPATH", "VIRTUAL_ENV", "ROADBENCH_PLUGIN_MODULES",
-                        "ROADBENCH_SECRET_KEY")}
+                        "ROADBENCH_PLUGINS", "ROADBENCH_SECRET_KEY")}
     env["ROADBENCH_CACHE"] = str(base / "cache")
 
     def run(cmd, cwd, ok=True, **kw):

@@ -212,6 +212,61 @@ def _prepare(scenario: Scenario, cache: DriveCache | None) -> tuple[Task, Truth]
     return make_task(scenario, cache)
 
 
+def _prepare_trusted(scenario: Scenario, cache: DriveCache | None) -> tuple[Task, Truth]:
+    """:func:`_prepare` in a trusted helper process (a process pool of this interpreter
+    or a Dask worker): made non-dumpable first, since it holds a hidden drive's truth."""
+    make_undumpable()
+    return make_task(scenario, cache)
+
+
+def _prepared(pending: dict, cache: DriveCache | None, pool: Any, window: int):
+    """``(scenario, entries, get)`` for every pending scenario in order; ``get()`` returns
+    its ``(task, truth)``. With ``pool`` (an executor of trusted processes) the next
+    ``window`` scenarios are simulated ahead in it, else each in this process when asked."""
+    items = list(pending.items())
+    if pool is None:
+        for s, entries in items:
+            yield s, entries, functools.partial(_prepare, s, cache)
+        return
+    ahead: list = []
+    it = iter(items)
+    try:
+        for s, entries in it:
+            ahead.append((s, entries, pool.submit(_prepare_trusted, s, cache)))
+            if len(ahead) >= window:
+                break
+        while ahead:
+            s, entries, fut = ahead.pop(0)
+            nxt = next(it, None)
+            if nxt is not None:
+                ahead.append((*nxt, pool.submit(_prepare_trusted, nxt[0], cache)))
+            yield s, entries, fut.result
+    finally:
+        for *_, fut in ahead:
+            fut.cancel()
+
+
+def _dask_estimate(task: Task, estimator: str, options: dict[str, Any],
+                   timeout: float | None, memory_limit: int | None) -> WorkerResult:
+    """One hidden estimate on a Dask worker, in that worker's own sandbox
+    (:class:`~roadbench.bench.sandbox.Sandbox`, one per worker process, closed at its
+    exit): the worker is a trusted process, like this one; the estimate never runs
+    outside a sandbox."""
+    global _WORKER_BOX
+    make_undumpable()
+    if _WORKER_BOX is None:
+        import atexit
+
+        from roadbench.bench.sandbox import Sandbox
+
+        _WORKER_BOX = Sandbox()
+        atexit.register(_WORKER_BOX.close)
+    return _WORKER_BOX.estimate(task, estimator, options, timeout, memory_limit)
+
+
+_WORKER_BOX: Any = None
+
+
 def _make_executor(executor: str, jobs: int, scheduler: str | None):
     if executor == "process":
         return cf.ThreadPoolExecutor(max_workers=jobs), None
@@ -332,9 +387,9 @@ def run(
         from roadbench.bench.sandbox import Sandbox, check_outside_view, require_bwrap
 
         require_bwrap()
-        if not (isinstance(executor, str) and executor == "process"):
-            raise ValueError("a hidden run sandboxes its estimates locally: use the "
-                             "default --executor process")
+        if not (isinstance(executor, str) and executor in ("process", "dask")):
+            raise ValueError("a hidden run runs its estimates in roadbench's sandboxes: "
+                             "--executor process or dask, not another executor")
         check_outside_view({"the secret key file": secret.path, "the run directory": out_dir})
         make_undumpable()
         nonce = secrets.token_bytes(16)  # opaque task ids of this run only
@@ -402,11 +457,25 @@ def run(
         servers.callback(box.close)
     elif local:  # estimates forked from pre-imported per-thread servers (bench.forkserver)
         servers.enter_context(serving())
+    # the drives of a hidden run (never cached) are simulated ahead in trusted processes:
+    # a pool of this interpreter (spawned: this process has threads) or the Dask workers;
+    # serial here with one job, and for public runs (their drives come from the cache)
+    if client is not None:
+        prep_pool = pool
+    elif hidden and jobs > 1 and len(pending) > 1:
+        import multiprocessing
+
+        prep_pool = cf.ProcessPoolExecutor(
+            max_workers=min(jobs, len(pending)),
+            mp_context=multiprocessing.get_context("spawn"))
+        servers.callback(prep_pool.shutdown, wait=False, cancel_futures=True)
+    else:
+        prep_pool = None
     futures: dict[cf.Future, tuple[dict[str, Any], Task, Truth]] = {}
     try:
-        for s, entries in pending.items():
+        for s, entries, get in _prepared(pending, cache, prep_pool, 2 * jobs):
             try:
-                task, truth = _prepare(s, cache)
+                task, truth = get()
             except Exception as exc:  # noqa: BLE001 - a scenario that cannot be built
                 for name, version in entries:
                     row = base_row(s, name, version)
@@ -427,7 +496,9 @@ def run(
                     record(_finish(row, task, truth, res))
                     continue
                 args = (task, name, options.get(name, {}), timeout, memory_limit)
-                if box is not None:
+                if box is not None and client is not None:
+                    fut = pool.submit(_dask_estimate, *args)
+                elif box is not None:
                     fut = pool.submit(box.estimate, *args, stop=stop)
                 elif local:
                     fut = pool.submit(run_isolated, *args, stop=stop)
