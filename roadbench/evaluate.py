@@ -374,10 +374,10 @@ _NETWORK = re.compile(r"raised (Connection\w*Error|gaierror|socket\.\w+|URLError
 def _hint(why: str, limits: Limits) -> str:
     """What a failure of the conformance kit most likely met, in the author's terms."""
     if _NETWORK.search(why):
-        return " (an evaluation has no network: docs/submitting.md, Limits)"
+        return " (an evaluation has no network: docs/submitting.md, 'What is evaluated')"
     if "raised MemoryError" in why:
         return (f" (the memory limit is {limits.memory_gib:g} GiB of address space per "
-                "estimate: docs/submitting.md, Limits)")
+                "estimate: docs/submitting.md, 'What is evaluated')")
     return ""
 
 
