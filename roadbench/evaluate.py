@@ -218,7 +218,28 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
            "--no-compile", "--target", str(plugin), *map(str, wheels)]
     if _run_logged(cmd, log, limits.install_s, env=env) != 0:
         return None, f"the bundle's wheels did not unpack: {_last_error(log)}"
+    shadow = _shadowing(py, plugin, env)
+    if shadow:
+        return None, (f"the bundle's wheels hold top-level module(s) of the evaluation "
+                      f"environment: {', '.join(shadow)} (a plugin may not replace them)")
     return py, ""
+
+
+def _shadowing(py: Path, plugin: Path, env: dict[str, str]) -> list[str]:
+    """Top-level modules of the unpacked ``plugin`` directory that the trusted
+    environment of ``py`` already provides (found with ``importlib.util.find_spec``,
+    which imports nothing at the top level): on the sandbox's path they would replace
+    roadbench or a dependency for the sandboxed code."""
+    names = sorted({(f.stem if f.suffix in (".py", ".so", ".pyd") else f.name).split(".")[0]
+                    for f in plugin.iterdir()
+                    if not f.name.endswith((".dist-info", ".data")) and
+                    f.name not in ("bin", "__pycache__")})
+    if not names:
+        return []
+    out = subprocess.run([str(py), "-I", "-c", "import importlib.util, sys; print(' '.join("
+                          "n for n in sys.argv[1:] if importlib.util.find_spec(n)))", *names],
+                         capture_output=True, text=True, env=env, timeout=120)
+    return out.stdout.split() if out.returncode == 0 else ["(the check failed)"]
 
 
 # --------------------------------------------------------------------------- untrusted code

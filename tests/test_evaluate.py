@@ -306,3 +306,17 @@ def test_an_untrusted_process_that_hangs_is_killed_at_its_timeout(tmp_path):
     t.start()
     assert done.wait(120)  # an event with a generous bound, not a timed assert
     assert result == [(124, b"")]
+
+
+def test_a_plugin_module_that_would_replace_a_trusted_one_is_found(tmp_path):
+    """Unpacked wheels holding a top-level ``numpy`` or ``roadbench`` (which would come
+    first on the sandbox's path) are named; the plugin's own modules are not."""
+    import os
+
+    for name in ("numpy", "my_plugin", "roadbench"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "my_helper.py").write_text("")
+    (tmp_path / "roadbench_my_plugin-0.1.0.dist-info").mkdir()
+    (tmp_path / "bin").mkdir()
+    assert ev._shadowing(Path(sys.executable), tmp_path, dict(os.environ)) == [
+        "numpy", "roadbench"]
