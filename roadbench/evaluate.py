@@ -198,6 +198,12 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
     constraints.write_text(frozen)
     if _run_logged([str(py), "-m", "pip", "check"], log, limits.install_s, env=env) != 0:
         return None, f"the locked environment is inconsistent: {_last_error(log)}"
+    # roadbench's kernels compiled once here, by trusted code alone, into the environment's
+    # own cache: the sandboxes get verified copies (no sandboxed process writes it)
+    warm = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}
+    if _run_logged([str(py), "-I", "-c", "from roadbench.estimation._kernels import "
+                    "warm_up; warm_up()"], log, limits.install_s, env=warm) != 0:
+        return None, f"roadbench's kernels did not compile: {_last_error(log)}"
     resolved = work / "resolve.json"
     cmd = [str(py), "-m", "pip", "install", "--quiet", "--dry-run", "--report",
            str(resolved), *offline, "--find-links", str(bundle_dir), "-c",
@@ -352,6 +358,26 @@ def _child_env(work: Path) -> dict[str, str]:
             "ROADBENCH_CACHE": str(work / "cache"), "PYTHONNOUSERSITE": "1"}
 
 
+def _copy_kernels(py: Path, dest: Path) -> None:
+    """A copy of the trusted environment's compiled kernels in ``dest``, laid out as
+    numba's ``NUMBA_CACHE_DIR`` locator expects (``<dir>_<sha1 of its path>``), so that
+    the probe loads them instead of compiling; the probe may write the copy, never the
+    environment's own cache."""
+    import hashlib
+
+    out = subprocess.run([str(py), "-I", "-c", "import os, roadbench.estimation as e; "
+                          "print(os.path.dirname(os.path.realpath(e.__file__)))"],
+                         capture_output=True, text=True, env=_pip_env(), timeout=120)
+    src = Path(out.stdout.strip())
+    if out.returncode != 0 or not src.is_dir():
+        return
+    sub = dest / f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
+    sub.mkdir(parents=True, exist_ok=True)
+    for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]"):
+        for f in (src / "__pycache__").glob(pattern):
+            shutil.copyfile(f, sub / f.name)
+
+
 def probe(py: Path, bundle: Bundle, work: Path, limits: Limits) -> str:
     """Discovery and the conformance kit in the evaluation environment: ``""`` when the
     estimators found are exactly the manifest's (names and versions) and all pass, else
@@ -360,8 +386,9 @@ def probe(py: Path, bundle: Bundle, work: Path, limits: Limits) -> str:
     cwd.mkdir(exist_ok=True)
     plugin = work / "plugin"
     venv = py.parent.parent
+    _copy_kernels(py, cwd / "numba")
     env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp", "LANG": "C.UTF-8",
-           "ROADBENCH_CACHE": "/tmp/cache", "NUMBA_CACHE_DIR": "/tmp/numba",
+           "ROADBENCH_CACHE": "/tmp/cache", "NUMBA_CACHE_DIR": str(cwd / "numba"),
            "PYTHONNOUSERSITE": "1", "VIRTUAL_ENV": str(venv), "PYTHONPATH": str(plugin)}
     code, out = run_untrusted([str(py), "-s", "-c", PROBE, bundle.manifest["distribution"]],
                               cwd, limits.probe_s, int(limits.memory_gib * 2**30), env,
