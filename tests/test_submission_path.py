@@ -134,11 +134,19 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
         assert {f"roadbench-{roadbench.__version__}/{f}" for f in (
             "LICENSE", "CHANGELOG.md", "README.md", "pyproject.toml")} <= set(tar.getnames())
 
-    # 2. the wheel alone in a fresh environment; the quick suite from an empty directory
+    # 2. the wheel alone in a fresh environment, its dependencies from a wheelhouse of
+    # roadbench's pinned runtime set (the versions of this session, fetched once: also
+    # the evaluation's allow-list below); the quick suite from an empty directory
+    from roadbench.evaluate import pinned_requirements
+
+    wheelhouse = base / "wheelhouse"
+    run([sys.executable, "-m", "pip", "download", "-q", "--only-binary", ":all:", "-d",
+         wheelhouse, *pinned_requirements()], base)
     venv = base / "venv"
     run([sys.executable, "-m", "venv", venv], base)
     py, rb = venv / "bin" / "python", venv / "bin" / "roadbench"
-    run([py, "-m", "pip", "install", "-q", wheel], base)
+    run([py, "-m", "pip", "install", "-q", "--no-index", "--find-links", wheelhouse, wheel],
+        base)
     empty = base / "empty"
     empty.mkdir()
     r = run([py, "-c", "import roadbench, sys; print(roadbench.__file__); print(sys.path)"],
@@ -201,12 +209,10 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     board = base / "board"
     run([rb, "leaderboard", store, "--secret-key", key, "--publish", board], empty)
 
-    # 6. the allow-list: the wheels of the pinned set, fetched once, before evaluating
+    # 6. the allow-list: the wheelhouse holds the fresh environment's whole pinned set
     pins = run([py, "-c", "from roadbench.evaluate import pinned_requirements as p; "
                 "print(chr(10).join(p()))"], empty).stdout.split()
-    wheelhouse = base / "wheelhouse"
-    run([sys.executable, "-m", "pip", "download", "-q", "--only-binary", ":all:", "-d",
-         wheelhouse, *pins], base)
+    assert sorted(pins) == sorted(pinned_requirements())
 
     def evaluate(bundle, first=MIN_CELL):
         return run([rb, "evaluate", bundle, "--secret-key", key, "--board", board,
