@@ -264,10 +264,13 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
 
 @pytest.mark.ci
 def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
-    """The hidden drives simulated in the parent (one job), ahead in a pool of trusted
-    processes (two jobs) and on the workers of a 2-worker Dask ``LocalCluster`` give the
-    same rows bit for bit; on Dask too every estimate is sandboxed (each worker's own
-    sandbox): the cheats that read the truth from a process or a file still lose."""
+    """The hidden drives simulated in the parent (one job) and ahead in a pool of trusted
+    processes (two jobs, which inherit the parent's environment) give the same rows bit
+    for bit; on the workers of a 2-worker Dask ``LocalCluster`` they agree to 1e-8 (Dask
+    starts its workers with single-threaded BLAS, which rounds differently: 1.1e-12
+    relative at most, measured on 16 standard scenarios). On Dask too every estimate is
+    sandboxed (each worker's own sandbox): the cheats that read the truth from a process
+    or a file still lose."""
     reason = _sandbox_reason()
     if reason:
         pytest.skip(reason)
@@ -287,11 +290,11 @@ def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
         runs[name] = {(r["estimator"], r["scenario"]): r for r in rows}
     naive = {k: r for k, r in runs["serial"].items() if k[0] == "mve-nominal"}
     assert len(naive) == len(ids) and all(r["status"] == "ok" for r in naive.values())
-    for name in ("pool", "dask"):
-        for k, r in naive.items():  # the same drive, the same estimate: bit for bit
+    for name, rel in (("pool", 0.0), ("dask", 1e-8)):
+        for k, r in naive.items():  # the same drive, the same estimate
             assert runs[name][k]["status"] == "ok"
-            assert runs[name][k]["nrmse"] == r["nrmse"], (name, k)
-            assert runs[name][k]["param_error_pct"] == r["param_error_pct"], (name, k)
+            for col in ("nrmse", "param_error_pct"):
+                assert runs[name][k][col] == pytest.approx(r[col], rel=rel, abs=0), (name, k)
     for (est, scn), r in runs["dask"].items():
         if est in cheats:
             floor = naive[("mve-nominal", scn)]["nrmse"]
