@@ -184,8 +184,10 @@ def test_evaluate_reports_an_invalid_bundle_and_leaves_the_board_alone(tmp_path,
     write_bundle(bad, _manifest(name), {name: whl})
     (tmp_path / "wh").mkdir()
     (tmp_path / "rb.whl").write_bytes(b"")
+    (tmp_path / "store").mkdir()
     code = main(["evaluate", str(bad), "--secret-key", str(tmp_path / "key"), "--board",
-                 str(board), "--wheelhouse", str(tmp_path / "wh"), "--roadbench-wheel",
+                 str(board), "--store", str(tmp_path / "store"),
+                 "--wheelhouse", str(tmp_path / "wh"), "--roadbench-wheel",
                  str(tmp_path / "rb.whl"), "--work", str(tmp_path / "work")])
     out = capsys.readouterr().out
     assert code == 2
