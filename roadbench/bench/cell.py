@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import hashlib
 import json
 import os
@@ -39,9 +40,16 @@ from roadbench.bench import wire
 CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC = 0x00020000, 0x04000000, 0x08000000
 CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x10000000, 0x20000000, 0x40000000
 MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REC, MS_PRIVATE = 2, 4, 8, 1 << 14, 1 << 18
+# open_tree(2), move_mount(2): x86_64 and aarch64 share these numbers (asm-generic)
+_SYS_OPEN_TREE, _SYS_MOVE_MOUNT, _AT_FDCWD, _AT_RECURSIVE = 428, 429, -100, 0x8000
+_OPEN_TREE_CLONE, _OPEN_TREE_CLOEXEC, _MOVE_MOUNT_F_EMPTY_PATH = 1, 0o2000000, 4
 #: Fixed categories a cell may report for a failed estimate (never free text).
 CATEGORIES = ("exception", "memory", "exit", "setup")
 _REQUEST_CAP = 1 << 31
+_DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.sandbox.DEBUG
+#: The view's read-only directories under ``/tmp`` (JSON list), bound again over the
+#: cell's own ``/tmp`` (a plugin or an environment that lives under ``/tmp``).
+VIEW_ENV = "ROADBENCH_SANDBOX_VIEW"
 _libc = ctypes.CDLL(None, use_errno=True)
 
 
@@ -54,6 +62,15 @@ def _check(rc: int, what: str) -> None:
 def _mount(src: str, target: str, fstype: str, flags: int, data: str) -> None:
     _check(_libc.mount(src.encode(), target.encode(), fstype.encode(), flags,
                        data.encode() if data else None), f"mount {target}")
+
+
+def _open_tree(path: str) -> int:
+    """A detached recursive clone of the mounts at ``path`` (``open_tree(2)``), an fd."""
+    fd = _libc.syscall(_SYS_OPEN_TREE, _AT_FDCWD, path.encode(),
+                       _OPEN_TREE_CLONE | _OPEN_TREE_CLOEXEC | _AT_RECURSIVE)
+    if fd < 0:
+        _check(-1, f"open_tree {path}")
+    return fd
 
 
 def _drop_capabilities() -> None:
@@ -114,7 +131,14 @@ def _confine(limits: dict) -> None:
     _check(_libc.prctl(1, int(signal.SIGKILL), 0, 0, 0), "PR_SET_PDEATHSIG")
     _mount("none", "/", "", MS_REC | MS_PRIVATE, "")
     tmp = int(limits.get("tmpfs_bytes", 256 << 20))
+    keep = [(p, _open_tree(p)) for p in json.loads(os.environ.get(VIEW_ENV) or "[]")
+            if os.path.isdir(p)]
     _mount("tmpfs", "/tmp", "tmpfs", MS_NOSUID | MS_NODEV, f"size={tmp},mode=1777")
+    for p, fd in keep:  # the read-only view under /tmp, again (a clone keeps its flags)
+        os.makedirs(p, mode=0o755, exist_ok=True)
+        _check(_libc.syscall(_SYS_MOVE_MOUNT, fd, b"", _AT_FDCWD, p.encode(),
+                             _MOVE_MOUNT_F_EMPTY_PATH), f"move_mount {p}")
+        os.close(fd)
     _mount("tmpfs", "/dev/shm", "tmpfs", MS_NOSUID | MS_NODEV | MS_NOEXEC,
            f"size={16 << 20},mode=1777")
     try:
@@ -136,6 +160,10 @@ def _confine(limits: dict) -> None:
 def _estimate(request: dict, arrays: dict) -> bytes:
     """Run the request's estimator on its task: the answer payload (or a category)."""
     from roadbench.bench.estimator import Estimate
+
+    kind, name = request["source"]  # this plugin alone: no other plugin's code runs here
+    os.environ["ROADBENCH_PLUGINS"] = name if kind == "entry_point" else "none"
+    os.environ["ROADBENCH_PLUGIN_MODULES"] = name if kind == "module" else ""
     from roadbench.bench.plugins import estimators, get_estimator, load_errors
 
     if request["op"] == "discover":
@@ -143,7 +171,7 @@ def _estimate(request: dict, arrays: dict) -> bytes:
                   "origin": i.origin} for i in estimators().values()]
         return wire.pack({"status": "ok", "estimators": found,
                           "errors": len(load_errors())})
-    task = wire.decode_task(request, arrays)
+    task = request["task"]  # decoded by the server before the fork
     est = get_estimator(request["estimator"]).cls(**request.get("options", {}))
     if request.get("online_chunk"):
         from roadbench.bench.online import causal_estimate
@@ -162,7 +190,7 @@ def _run_estimate(request: dict, arrays: dict, answer_fd: int) -> None:
     try:
         _confine(request.get("limits", {}))
         null = os.open(os.devnull, os.O_RDWR)
-        for fd in (0, 1, 2):
+        for fd in (0, 1) if os.environ.get(_DEBUG) else (0, 1, 2):
             os.dup2(null, fd)
         os.closerange(3, answer_fd)
         os.closerange(answer_fd + 1, 1 << 16)
@@ -173,9 +201,10 @@ def _run_estimate(request: dict, arrays: dict, answer_fd: int) -> None:
     except SystemExit:
         payload = wire.pack({"status": "error", "category": "exit"})
     except BaseException:  # noqa: BLE001 - a category, never the text
-        if os.environ.get("RB_DEBUG"):
+        if os.environ.get(_DEBUG):
             import traceback
-            os.write(int(os.environ["RB_DEBUG"]), traceback.format_exc().encode())
+
+            traceback.print_exc()
         payload = wire.pack({"status": "error", "category": category})
     with contextlib.suppress(OSError):
         data = memoryview(payload)  # raw: the cell's first process reads to the end
@@ -217,16 +246,14 @@ def _run_cell(request: dict, arrays: dict, proto_out: int, ctl_w: int, cap: int)
                 os.kill(pid, signal.SIGKILL)
                 data = bytearray()
                 break
-        _st = os.waitpid(pid, 0)
-        if os.environ.get("RB_DEBUG"):
-            os.write(2, f"G status {_st} {len(data)}\n".encode())
+        os.waitpid(pid, 0)
         if kind != b"O" and data:
             kind = b"A"
         wire.write_frame(proto_out, kind + bytes(data))
         code = 0
     except BaseException as exc:
-        if os.environ.get("RB_DEBUG"):
-            os.write(2, f"cell {exc!r}\n".encode())
+        if os.environ.get(_DEBUG):
+            os.write(2, f"cell: {exc!r}\n".encode())
     finally:
         os._exit(code)
 
@@ -235,14 +262,13 @@ def _serve() -> None:
     from roadbench.bench.forkserver import make_undumpable
 
     proto_in, proto_out = os.dup(0), os.dup(1)
-    if os.environ.get("RB_DEBUG"):
-        os.environ["RB_DEBUG"] = str(os.dup(2))
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 0)
     os.dup2(null, 1)
     _verify_kernels()
     _preload()
     make_undumpable()
+    gc.freeze()  # what is loaded stays shared: a cell's collections touch none of it
     wire.write_frame(proto_out, b"R")
     while True:
         try:
@@ -252,6 +278,9 @@ def _serve() -> None:
         if payload == b"K":  # a kill that arrived after its cell had ended
             continue
         request, arrays = wire.unpack(payload, _REQUEST_CAP)
+        if request.get("op") == "estimate":  # here, not in the cell: no plugin ran here
+            request["task"] = wire.decode_task(request, arrays)
+            arrays = {}
         cap = int(request.get("answer_cap", wire.HEADER_CAP))
         ctl_r, ctl_w = os.pipe()
         sys.stdout.flush()

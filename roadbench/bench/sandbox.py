@@ -6,10 +6,12 @@ one server under ``bwrap`` (:mod:`roadbench.bench.cell`): new user, pid, network
 UTS and cgroup namespaces, ``--die-with-parent``, a read-only view of only the system
 directories, the Python installation, the import roots of roadbench and of the plugins
 and a verified read-only copy of roadbench's compiled kernels; a private size-capped
-tmpfs as ``/tmp`` (and ``HOME``). When the trusted side is root, bwrap itself runs as
-the unprivileged ``ROADBENCH_WORKER_USER`` (default ``nobody``), so the sandbox is not
-the owner of root's files either. Each estimate is a further cell inside it, in new
-namespaces of its own (:mod:`roadbench.bench.cell`).
+tmpfs as ``/tmp`` (and ``HOME``). When the trusted side is root, bwrap builds the view
+as root (so an interpreter under ``/root`` can be shown) and the server inside it then
+runs, through ``setpriv``, as the unprivileged ``ROADBENCH_WORKER_USER`` (default
+``nobody``) with no capability left, so the sandbox is not the owner of root's files
+either; otherwise bwrap makes a user namespace of its own. Each estimate is a further
+cell inside it, in new namespaces of its own (:mod:`roadbench.bench.cell`).
 
 The task goes in over the server's stdin and the answer comes back over its stdout, both
 pipes this process owns, as length-prefixed frames it reads with a cap computed from
@@ -51,7 +53,8 @@ if TYPE_CHECKING:
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
-           "DiscoveredEstimator", "check_outside_view", "SANDBOX_PATH", "sandbox_path"]
+           "DiscoveredEstimator", "check_outside_view", "plugin_sources", "SANDBOX_PATH",
+           "sandbox_path"]
 
 INSTALL_HINT = ("a hidden run sandboxes every estimate with bubblewrap (bwrap), which is "
                 "not installed: apt-get install bubblewrap")
@@ -68,6 +71,9 @@ ERRORS = {
     "invalid": "invalid: the estimate breaks the contract (shape, finiteness, parameters)",
     "sandbox": "failed: the sandbox server failed",
 }
+#: Set (to anything) to let the sandbox's stderr through to this terminal: the server's
+#: and the estimates' tracebacks, for debugging a plugin or the sandbox itself.
+DEBUG = "ROADBENCH_SANDBOX_DEBUG"
 #: Where the kernel cache copy appears in the sandbox.
 KERNEL_DIR = "/run/roadbench-kernels"
 _START_TIMEOUT_S = 180.0
@@ -190,14 +196,18 @@ class _Kernels:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _env(manifest: dict[str, str]) -> dict[str, str]:
+def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, str]:
     """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
-    but the plugin selection, no key, no host paths but the import path."""
-    env = {**({"RB_DEBUG": "1"} if os.environ.get("RB_DEBUG") else {}), "PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
+    but the plugin selection, no key, no host paths but the import path and the view's
+    directories under ``/tmp`` (``binds``), which each cell binds again over its own
+    ``/tmp`` (:data:`roadbench.bench.cell.VIEW_ENV`)."""
+    env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest)}
-    for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES"):
+           "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest),
+           "ROADBENCH_SANDBOX_VIEW": json.dumps(
+               [b for b in binds or [] if Path(b).is_relative_to("/tmp")])}
+    for k in ("ROADBENCH_PLUGINS", "ROADBENCH_PLUGIN_MODULES", DEBUG):
         if k in os.environ:
             env[k] = os.environ[k]
     for k, v in os.environ.items():
@@ -213,9 +223,12 @@ def _env(manifest: dict[str, str]) -> dict[str, str]:
 
 
 def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
-    from roadbench.bench.worker import _sandbox_prefix
+    from roadbench.bench.worker import sandbox_user
 
-    cmd = [*_sandbox_prefix(True), bwrap, "--unshare-all", "--die-with-parent",
+    user = sandbox_user()  # root: bwrap builds the view as root, then drops (below)
+    spaces = ["--unshare-user"] if user is None else []
+    cmd = [bwrap, *spaces, "--unshare-pid", "--unshare-net", "--unshare-ipc",
+           "--unshare-uts", "--unshare-cgroup-try", "--die-with-parent",
            "--new-session", "--as-pid-1", "--clearenv", "--ro-bind", "/usr", "/usr"]
     for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
         if os.path.islink(d):
@@ -224,20 +237,43 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
             cmd += ["--ro-bind", d, d]
     for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
         cmd += ["--ro-bind-try", f, f]
-    cmd += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs",
-            "/tmp", "--size", str(16 << 20), "--tmpfs", "/dev/shm"]
-    for p in view():
-        cmd += ["--ro-bind", p, p]
+    cmd += ["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--size",
+            str(_TMPFS_BYTES), "--tmpfs", "/tmp", "--perms", "1777", "--size",
+            str(16 << 20), "--tmpfs", "/dev/shm"]
+    binds = view()
     exe = Path(sys.executable).absolute()
-    if not any(exe.is_relative_to(p) for p in view()):
-        cmd += ["--ro-bind", str(exe), str(exe)]
-    cmd += ["--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
+    if not any(exe.is_relative_to(p) for p in binds):
+        binds.append(str(exe))
+    made: set[str] = set()
+    for p in binds:  # traversable parents (bwrap makes them 0700 as root otherwise)
+        for parent in reversed(Path(p).parents[:-1]):
+            if str(parent) not in made and str(parent) != "/tmp" and not \
+                    str(parent).startswith("/usr/"):
+                made.add(str(parent))
+                cmd += ["--perms", "0755", "--dir", str(parent)]
+        cmd += ["--ro-bind", p, p]
+    cmd += ["--perms", "0755", "--dir", str(Path(KERNEL_DIR).parent),
+            "--ro-bind", str(kernels.dir), KERNEL_DIR, "--remount-ro", "/dev",
             "--remount-ro", "/"]
-    for k, v in _env(kernels.manifest).items():
+    for k, v in _env(kernels.manifest, binds).items():
         cmd += ["--setenv", k, v]
-    cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), str(exe), "-m",
-            "roadbench.bench.cell"]
+    cmd += ["--chdir", "/tmp", "--info-fd", str(info_fd), "--"]
+    if user is not None:  # the server as the unprivileged user, no capability at all
+        cmd += [_setpriv(), f"--reuid={user[0]}", f"--regid={user[1]}", "--clear-groups",
+                "--no-new-privs", "--inh-caps=-all", "--bounding-set=-all", "--"]
+    cmd += [str(exe), "-m", "roadbench.bench.cell"]
     return cmd
+
+
+def _setpriv() -> str:
+    """util-linux's ``setpriv`` as the sandbox sees it (``/usr`` is in its view)."""
+    from roadbench.bench.worker import SandboxError
+
+    for p in ("/usr/bin/setpriv", "/usr/sbin/setpriv"):
+        if os.path.exists(p):
+            return p
+    raise SandboxError("a hidden run as root drops the sandbox to an unprivileged user "
+                       "with util-linux's setpriv (/usr/bin/setpriv), which is not installed")
 
 
 class _Server:
@@ -248,7 +284,8 @@ class _Server:
         try:
             self.proc = subprocess.Popen(
                 command(info_w), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                stderr=None if os.environ.get("RB_DEBUG") else subprocess.DEVNULL, pass_fds=(info_w,), start_new_session=True)
+                stderr=None if os.environ.get(DEBUG) else subprocess.DEVNULL,
+                pass_fds=(info_w,), start_new_session=True)
         finally:
             os.close(info_w)
         self._buf = bytearray()
@@ -363,12 +400,32 @@ class _Server:
 
 @dataclass(frozen=True)
 class DiscoveredEstimator:
-    """An estimator as the sandboxed discovery reported it (validated plain values)."""
+    """An estimator as the sandboxed discovery reported it (validated plain values);
+    ``source`` is the plugin it came from, ``(kind, name)`` with kind ``entry_point`` or
+    ``module``, as this process enumerated it (:func:`plugin_sources`), not as reported."""
 
     name: str
     version: str
     description: str
     origin: str
+    source: tuple[str, str] = ("", "")
+
+
+def plugin_sources() -> list[tuple[str, str]]:
+    """Every plugin a run may load, without importing one: the ``roadbench`` entry points
+    (names from distribution metadata, this environment's and the :data:`SANDBOX_PATH`
+    directories', filtered by ``ROADBENCH_PLUGINS`` as at load) and the
+    ``ROADBENCH_PLUGIN_MODULES``, as ``(kind, name)``."""
+    wanted = os.environ.get("ROADBENCH_PLUGINS")
+    allow = None if wanted is None else {w.strip() for w in wanted.split(",") if w.strip()}
+    out = [("entry_point", ep.name) for ep in importlib.metadata.entry_points(group="roadbench")
+           if allow is None or ep.name in allow]
+    for dist in importlib.metadata.distributions(path=sandbox_path()):  # metadata only
+        out += [("entry_point", ep.name) for ep in dist.entry_points
+                if ep.group == "roadbench" and (allow is None or ep.name in allow)]
+    out += [("module", m.strip()) for m in os.environ.get("ROADBENCH_PLUGIN_MODULES", ""
+                                                          ).split(",") if m.strip()]
+    return list(dict.fromkeys(out))
 
 
 class Sandbox:
@@ -380,6 +437,7 @@ class Sandbox:
         self.kernels = _Kernels()
         self._lock = threading.Lock()
         self._servers: dict[int, _Server] = {}
+        self._sources: dict[str, tuple[str, str]] | None = None
 
     def _server(self) -> _Server:
         tid = threading.get_ident()
@@ -394,14 +452,37 @@ class Sandbox:
         return srv
 
     def discover(self) -> dict[str, DiscoveredEstimator]:
-        """Every registered estimator, listed by a sandboxed process that imported the
-        plugins (this one never does): validated names, versions, descriptions.
-        Raises :class:`~roadbench.bench.worker.SandboxError` if that fails."""
+        """Every registered estimator, listed plugin by plugin (:func:`plugin_sources`),
+        each in a sandboxed cell that imported that plugin alone (this process never
+        does): validated names, versions, descriptions. A plugin whose listing fails lists
+        nothing; a name two plugins claim raises
+        :class:`~roadbench.bench.worker.SandboxError`, as does a server that cannot start."""
         from roadbench.bench.worker import SandboxError
 
-        out, answer, _, _ = self._server().request(
-            wire.pack({"op": "discover", "answer_cap": _DISCOVERY_CAP}), _DISCOVERY_CAP,
-            120.0, None)
+        found: dict[str, DiscoveredEstimator] = {}
+        try:
+            srv = self._server()
+        except (OSError, EOFError, wire.WireError):
+            raise SandboxError("the sandbox server could not start") from None
+        for source in plugin_sources():
+            for e in self._list(srv, source):
+                if e.name in found:
+                    raise SandboxError(f"estimator name {e.name!r} is registered twice: by "
+                                       f"{found[e.name].source[1]} and by {source[1]}")
+                found[e.name] = e
+            if srv.broken:
+                srv = self._server()
+        self._sources = {n: e.source for n, e in found.items()}
+        return found
+
+    def _list(self, srv: _Server, source: tuple[str, str]) -> list[DiscoveredEstimator]:
+        """The estimators the plugin ``source`` registers, listed in a cell of ``srv``."""
+        out, answer, _, _ = srv.request(
+            wire.pack({"op": "discover", "source": list(source),
+                       "answer_cap": _DISCOVERY_CAP, "limits": {
+                           "tmpfs_bytes": 16 << 20, "cpu_s": 120, "memory_bytes": 4 << 30}}),
+            _DISCOVERY_CAP, 120.0, None)
+        listed: list[DiscoveredEstimator] = []
         try:
             if out != "answer":
                 raise wire.WireError(out)
@@ -409,18 +490,18 @@ class Sandbox:
             if header.get("status") != "ok" or arrays or not isinstance(
                     header.get("estimators"), list):
                 raise wire.WireError("status")
-            found: dict[str, DiscoveredEstimator] = {}
             for e in header["estimators"][:1000]:
                 name, version = e.get("name"), e.get("version")
                 if not (isinstance(name, str) and _NAME.match(name) and isinstance(
-                        version, str) and _VERSION.match(version)) or name in found:
+                        version, str) and _VERSION.match(version)) or any(
+                        d.name == name for d in listed):
                     continue  # an unlistable name cannot be run
-                found[name] = DiscoveredEstimator(name, version,
-                                                  _printable(e.get("description"), 500),
-                                                  _printable(e.get("origin"), 200))
+                listed.append(DiscoveredEstimator(
+                    name, version, _printable(e.get("description"), 500),
+                    _printable(e.get("origin"), 200), source))
         except (wire.WireError, AttributeError, TypeError):
-            raise SandboxError("the sandboxed plugin discovery failed") from None
-        return found
+            return []
+        return listed
 
     def estimate(self, task: Task, estimator: str, options: dict[str, Any] | None = None,
                  timeout: float | None = None, memory_limit: int | None = None,
@@ -436,8 +517,14 @@ class Sandbox:
         n = task.n_samples
         limits = {"memory_bytes": memory_limit, "tmpfs_bytes": _TMPFS_BYTES,
                   "cpu_s": None if timeout is None else int(timeout) + 5}
+        if self._sources is None:
+            self.discover()
+        source = self._sources.get(estimator)
+        if source is None:
+            return WorkerResult("failed", error=ERRORS["setup"])
         payload = wire.encode_task(task, {
-            "op": "estimate", "estimator": estimator, "options": options or {},
+            "op": "estimate", "estimator": estimator, "source": list(source),
+            "options": options or {},
             "online_chunk": online_chunk, "limits": limits,
             "answer_cap": wire.answer_cap(n)})
         try:

@@ -38,8 +38,7 @@ from typing import Any
 import pandas as pd
 
 __all__ = ["ResultsStore", "CorruptResultsError", "UnverifiedRowsError", "row_key",
-           "key_fields", "RESULTS_FILE",
-           "fingerprint", "canonical_options"]
+           "key_fields", "RESULTS_FILE", "fingerprint", "canonical_options"]
 
 RESULTS_FILE = "results.jsonl"
 
