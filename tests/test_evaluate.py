@@ -320,3 +320,26 @@ def test_a_plugin_module_that_would_replace_a_trusted_one_is_found(tmp_path):
     (tmp_path / "bin").mkdir()
     assert ev._shadowing(Path(sys.executable), tmp_path, dict(os.environ)) == [
         "numpy", "roadbench"]
+
+
+def test_a_submission_outside_the_environment_is_listed_for_the_sandbox_alone(
+        tmp_path, monkeypatch):
+    """The entry point of a plugin unpacked into a ROADBENCH_SANDBOX_PATH directory is a
+    plugin source of the run (read from its metadata) and that directory is in the
+    sandbox's view, while this process cannot import the plugin's module."""
+    import importlib.util
+
+    from roadbench.bench import sandbox
+
+    dist = tmp_path / "roadbench_outside-0.1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: roadbench-outside\n"
+                                   "Version: 0.1.0\n")
+    (dist / "entry_points.txt").write_text("[roadbench]\noutside_plugin = outside_plugin\n")
+    (tmp_path / "outside_plugin.py").write_text("raise SystemExit('imported')\n")
+    monkeypatch.delenv("ROADBENCH_PLUGINS", raising=False)
+    assert ("entry_point", "outside_plugin") not in sandbox.plugin_sources()  # the control
+    monkeypatch.setenv(sandbox.SANDBOX_PATH, str(tmp_path))
+    assert ("entry_point", "outside_plugin") in sandbox.plugin_sources()
+    assert str(tmp_path.resolve()) in sandbox.view()
+    assert importlib.util.find_spec("outside_plugin") is None
