@@ -687,8 +687,10 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
     if dead:
         return fail("run-failed", f"no estimate of {', '.join(dead)} succeeded "
                     f"({'; '.join(_why_rows(new, n) for n in dead)})", counts=counts)
-    freeze = subprocess.run([str(py), "-m", "pip", "freeze", "--all"], capture_output=True,
-                            text=True, env=_pip_env()).stdout.split()
+    freeze, mine = (subprocess.run([str(py), "-m", "pip", "list", "--format=freeze", *args],
+                                   capture_output=True, text=True, env=_pip_env()
+                                   ).stdout.splitlines()
+                    for args in ([], ["--path", str(work / "plugin")]))
     record = {
         "bundle_sha256": bundle.sha256,
         "distribution": bundle.manifest["distribution"],
@@ -705,6 +707,7 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         "limits": asdict(limits),
         "environment": {"roadbench": __version__, "python": platform.python_version(),
                         "platform": platform.platform(), "packages": sorted(freeze),
+                        "submission_packages": sorted(mine),
                         **lock_desc},
         "evaluated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "evaluation_s": round(time.time() - t0, 1),

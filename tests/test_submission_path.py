@@ -227,7 +227,11 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     assert record["key_fingerprint"] == fp
     assert record["rows"] == {"my-smoother": {"ok": MIN_CELL}}
     assert record["suite"] == f"standard[:{MIN_CELL}]" and record["scenarios"] == MIN_CELL
-    assert f"roadbench-my-smoother=={manifest['version']}" in record["environment"]["packages"]
+    # the trusted environment holds roadbench and the lock; the plugin is apart from it
+    env_ = record["environment"]
+    assert env_["submission_packages"] == [f"roadbench-my-smoother=={manifest['version']}"]
+    assert not any("my-smoother" in p or "my_smoother" in p for p in env_["packages"])
+    assert f"roadbench=={roadbench.__version__}" in env_["packages"]
     from roadbench.bench.leaderboard import load_results
     from roadbench.scenarios.secret import SecretKey
 
