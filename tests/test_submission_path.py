@@ -1,15 +1,17 @@
 """The plugin author's whole path, from an empty directory with no repository on the path:
 build roadbench's sdist and wheel (``twine check`` passes), install the wheel alone in a
 fresh virtual environment, run the quick suite, ``new-plugin``, install it against the
-wheel (``pip install --find-links DIST``), its conformance test, ``roadbench submit``
-(refused without a licence, then a bundle whose SHA-256 is recomputed here), then
-``roadbench evaluate`` with a test key: the board shows the new estimator beside the
-built-in (checked in Chromium when it is installed), re-evaluating does nothing, a
-bundle that cannot install leaves the board unchanged.
+wheel, its conformance test, ``roadbench submit`` (refused without a licence, then a
+bundle whose SHA-256 is recomputed here), then ``roadbench evaluate`` with a test key on
+the season's first 16 standard scenarios: the board (aggregates only) shows the new
+estimator's hidden figures beside the built-in's, checked in Chromium; re-evaluating does
+nothing; a bundle that needs a package outside the allow-list, one that tries the
+network and one that exceeds the memory limit each get a report naming the cause and
+leave the board's files and the season's store byte for byte as they were.
 
-Minutes of CPU (two fresh environments, three hidden and public quick runs): ``-m ci``.
-Needs ``build`` and ``twine`` (skipped without) and pip's usual access to the packages of
-roadbench's dependencies (the index, or this machine's wheel cache)."""
+``-m ci``: 705 s here on a shared 2-core machine (three fresh environments, five
+evaluations' worth of installs, three hidden runs). Needs ``build`` and ``twine``
+(skipped without), bubblewrap, and pip's access to the index for the pinned wheels."""
 
 from __future__ import annotations
 
