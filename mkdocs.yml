@@ -36,6 +36,8 @@ nav:
       - A first run: first-run.md
       - Writing an estimator: writing-an-estimator.md
       - What an estimator needs: capabilities.md
+      - Submitting an estimator: submitting.md
+      - Installing roadbench: install.md
       - Learning with Gymnasium: environments.md
       - Assessing a measured drive: assess.md
   - Guide:

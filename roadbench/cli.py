@@ -506,6 +506,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if report.compared == 0:
         print("no (estimator, scenario) pair in common with the baseline", file=sys.stderr)
         return 1
+    if report.new and not args.allow_new:
+        print(f"{len(report.new)} estimator(s) with no baseline row: "
+              f"{', '.join(report.new)} (add their rows to the baseline, or --allow-new)",
+              file=sys.stderr)
+        return 1
     return 0 if report.ok else 1
 
 
@@ -534,7 +539,8 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 def _cmd_new_plugin(args: argparse.Namespace) -> int:
     from roadbench.scaffold import new_plugin
 
-    written = new_plugin(args.name, args.dir)
+    written = new_plugin(args.name, args.dir, author=args.author, email=args.email,
+                         license=args.license)
     root = Path(args.dir) if args.dir else Path(args.name)
     for path in written:
         print(f"wrote {path}")
@@ -594,6 +600,45 @@ def _cmd_profiles(args: argparse.Namespace) -> int:
     if args.out:
         print(f"wrote {len(rows)} profile(s) as x, z CSV to {out}")
     return 0
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from roadbench.submit import submit
+
+    if args.out:
+        out = Path(args.out)
+        if not out.is_dir():
+            _writable(args.out, "--out")
+    path, sha, manifest = submit(args.dir, out=args.out, suite=args.suite, jobs=args.jobs,
+                                 progress=not args.quiet)
+    for name, s in manifest["local_run"]["estimators"].items():
+        print(f"{name}: {s['ok']}/{s['scenarios']} ok on the {args.suite} suite, median nRMSE "
+              f"{s['nrmse_median']}")
+    print(f"wrote {path}")
+    print(f"sha256 {sha}")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from roadbench.evaluate import Limits, evaluate
+
+    key = args.secret_key or os.environ.get("ROADBENCH_SECRET_KEY")
+    if not key:
+        raise UsageError("give --secret-key FILE (or set ROADBENCH_SECRET_KEY)")
+    result = evaluate(args.bundle, key, args.board, store=args.store, first=args.first,
+                      work=args.work, suite=args.suite,
+                      wheelhouse=args.wheelhouse, lock=args.lock,
+                      roadbench_wheel=args.roadbench_wheel, jobs=args.jobs,
+                      season=args.season,
+                      limits=Limits(wall_s=args.timeout, memory_gib=args.memory_limit))
+    print(f"bundle {result.bundle_sha256}: {result.status}: {result.detail}")
+    for name, counts in result.counts.items():
+        print(f"  {name}: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+    if result.work is not None:
+        print(f"report: {result.work / 'report.json'}")
+    if result.status == "invalid-bundle":
+        return 2
+    return 0 if result.ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -757,6 +802,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="relative rmse_m increase allowed (default 0.10)")
     chk.add_argument("--param-tolerance", type=_positive(), default=1.0, metavar="PP",
                      help="parameter error increase allowed, percentage points (default 1)")
+    chk.add_argument("--allow-new", action="store_true",
+                     help="do not fail on estimators of the run that have no baseline row "
+                     "(they are still named)")
     chk.set_defaults(func=_cmd_check)
 
     cch = sub.add_parser(
@@ -792,7 +840,73 @@ def build_parser() -> argparse.ArgumentParser:
                      "my-smoother (module my_smoother, distribution roadbench-my-smoother)")
     new.add_argument("--dir", metavar="DIR", default=None,
                      help="where to write the package (default ./NAME; must be new or empty)")
+    new.add_argument("--author", metavar="NAME", default=None,
+                     help="the author's name (pyproject authors; roadbench submit needs it)")
+    new.add_argument("--email", metavar="ADDR", default=None,
+                     help="the author's contact email (roadbench submit needs it)")
+    new.add_argument("--license", metavar="SPDX", default=None,
+                     help="the plugin's licence, an SPDX expression such as MIT "
+                     "(roadbench submit needs it)")
     new.set_defaults(func=_cmd_new_plugin)
+
+    smt = sub.add_parser(
+        "submit", help="check a plugin and write its submission bundle (docs/submitting.md)",
+        description="From a plugin's directory: read its metadata (author, contact email, "
+        "licence, version), run the conformance kit and the quick suite, then write one "
+        "bundle file (the plugin's wheel and a manifest) and print its SHA-256.",
+    )
+    smt.add_argument("dir", nargs="?", default=".", metavar="DIR",
+                     help="the plugin's directory, with its pyproject.toml (default .)")
+    smt.add_argument("--out", metavar="F", default=None,
+                     help="the bundle file, or a directory for its default name "
+                     "(default DIR/dist/)")
+    smt.add_argument("--suite", default="quick", metavar="NAME",
+                     help="the suite run locally (default quick)")
+    smt.add_argument("--jobs", type=_positive(int), default=None,
+                     help="parallel workers of the local run (default: number of cores)")
+    smt.add_argument("--quiet", action="store_true", help="no progress lines")
+    smt.set_defaults(func=_cmd_submit)
+
+    ev = sub.add_parser(
+        "evaluate", help="maintainers: evaluate a submission bundle and publish it",
+        description="Verify a submission bundle, install it offline into a fresh "
+        "environment from the lock, run the conformance kit and the hidden suite there, and "
+        "re-publish the board with the new rows and a provenance record "
+        "(docs/submitting.md). A bundle already on the board is not run again.",
+    )
+    ev.add_argument("bundle", metavar="BUNDLE", help="the .submission.tar file")
+    ev.add_argument("--secret-key", metavar="FILE", default=None,
+                    help="the season's key (default: $ROADBENCH_SECRET_KEY)")
+    ev.add_argument("--board", metavar="DIR", required=True,
+                    help="the published board (e.g. leaderboard/): its hidden.csv and "
+                    "baseline.csv are read, and it is re-published")
+    ev.add_argument("--store", metavar="DIR", required=True,
+                    help="the season's hidden results, kept private (a run directory of "
+                    "roadbench run --secret-key): the board is re-published from it and the "
+                    "new rows are added to it")
+    ev.add_argument("--wheelhouse", metavar="DIR", required=True,
+                    help="the allowed wheels: the lock's, and any dependency a plugin may use")
+    ev.add_argument("--roadbench-wheel", metavar="F.whl", required=True,
+                    help="the roadbench wheel the environment runs (python -m build)")
+    ev.add_argument("--lock", metavar="F.txt", default=None,
+                    help="pinned requirements (default requirements/lock.txt of the source "
+                    "tree; without one, the pins of this environment)")
+    ev.add_argument("--suite", default="standard", metavar="NAME",
+                    help="the official suite (default standard)")
+    ev.add_argument("--first", type=_positive(int), default=None, metavar="N",
+                    help="a trial evaluation on the suite's first N scenarios only (the "
+                    "official one is the whole suite)")
+    ev.add_argument("--season", default=None, help="a name of the season (default: the "
+                    "key's fingerprint)")
+    ev.add_argument("--work", metavar="DIR", default=None,
+                    help="where environments, runs and reports go (default ./evaluations)")
+    ev.add_argument("--timeout", type=_positive(), default=600.0,
+                    help="wall seconds per estimate (default 600)")
+    ev.add_argument("--memory-limit", type=_positive(), default=6.0, metavar="GIB",
+                    help="address space per estimate, GiB (default 6)")
+    ev.add_argument("--jobs", type=_positive(int), default=None,
+                    help="parallel workers of the hidden run (default: number of cores)")
+    ev.set_defaults(func=_cmd_evaluate)
     return parser
 
 
