@@ -338,8 +338,10 @@ def test_a_submission_outside_the_environment_is_listed_for_the_sandbox_alone(
     (dist / "entry_points.txt").write_text("[roadbench]\noutside_plugin = outside_plugin\n")
     (tmp_path / "outside_plugin.py").write_text("raise SystemExit('imported')\n")
     monkeypatch.delenv("ROADBENCH_PLUGINS", raising=False)
-    assert ("entry_point", "outside_plugin") not in sandbox.plugin_sources()  # the control
+    # named with its distribution, so a cell loads that one entry point
+    source = ("entry_point", "roadbench-outside:outside_plugin")
+    assert source not in sandbox.plugin_sources()  # the control
     monkeypatch.setenv(sandbox.SANDBOX_PATH, str(tmp_path))
-    assert ("entry_point", "outside_plugin") in sandbox.plugin_sources()
+    assert source in sandbox.plugin_sources()
     assert str(tmp_path.resolve()) in sandbox.view()
     assert importlib.util.find_spec("outside_plugin") is None
