@@ -1,5 +1,6 @@
-"""Hidden and public rows in one leaderboard: split, redaction, the page of a hidden run
-with the public figures beside it, and a CI check that never compares across worlds."""
+"""Hidden and public rows in one leaderboard: split, redaction, hidden-versus-public
+ratios, and a CI check that never compares across worlds. (What a hidden run publishes,
+aggregates only: tests/test_boundary.py::test_the_publication_holds_no_per_scenario_value.)"""
 
 from __future__ import annotations
 
@@ -8,12 +9,12 @@ import pandas as pd
 import pytest
 
 from roadbench.bench.evaluations import redact, side_by_side, split
-from roadbench.bench.leaderboard import check, load_results, publish, render
+from roadbench.bench.leaderboard import check, load_results
 from roadbench.bench.store import ResultsStore
+from roadbench.scenarios.secret import keygen
 
 pytestmark = pytest.mark.ci
 
-FP = "0123456789abcdef"
 SCN = ["A-v15-n10-u8-s0", "B-v5-n0-u5-s1", "C-v25-n5-u8-s0"]
 
 
@@ -33,17 +34,23 @@ def _rows(fingerprint: str, scale: float) -> list[dict]:
 
 
 @pytest.fixture
-def mixed(tmp_path) -> pd.DataFrame:
-    store = ResultsStore(tmp_path / "run")
-    for r in _rows("", 1.0) + _rows(FP, 1.1):
+def key(tmp_path):
+    """A key of this test (hidden rows are stored under an HMAC of a key derived from it)."""
+    return keygen(tmp_path / "test.key")
+
+
+@pytest.fixture
+def mixed(tmp_path, key) -> pd.DataFrame:
+    store = ResultsStore(tmp_path / "run", secret=key)
+    for r in _rows("", 1.0) + _rows(key.fingerprint, 1.1):
         store.append(r)
-    return load_results(tmp_path / "run")
+    return load_results(tmp_path / "run", key)
 
 
-def test_split_and_redact(mixed):
+def test_split_and_redact(mixed, key):
     public, hidden = split(mixed)
     assert len(public) == len(hidden) == 9
-    assert set(hidden["key_fingerprint"]) == {FP}
+    assert set(hidden["key_fingerprint"]) == {key.fingerprint}
     red = redact(hidden)
     assert red["err_Mv_pct"].isna().all() and red["iri_true"].isna().all()
     assert (red["class_true"] == "").all()
@@ -51,8 +58,9 @@ def test_split_and_redact(mixed):
     assert public["err_Mv_pct"].notna().all()  # public rows are never touched
 
 
-def test_two_keys_are_never_ranked_together(mixed):
-    other = mixed[mixed["key_fingerprint"] == FP].assign(key_fingerprint="fedcba9876543210")
+def test_two_keys_are_never_ranked_together(mixed, key):
+    other = mixed[mixed["key_fingerprint"] == key.fingerprint].assign(
+        key_fingerprint="fedcba9876543210")
     with pytest.raises(ValueError, match="2 secret keys"):
         split(pd.concat([mixed, other]))
 
@@ -83,24 +91,6 @@ def test_the_ratio_interval_covers_the_truth_of_two_samples_of_one_distribution(
     assert cover >= 170
 
 
-def test_published_hidden_page_redacts_and_shows_the_public_figures(mixed, tmp_path):
-    out = tmp_path / "pub"
-    publish(mixed, out)
-    base = pd.read_csv(out / "baseline.csv")
-    hidden = pd.read_csv(out / "hidden.csv")
-    assert base["key_fingerprint"].isna().all()  # CI's baseline: public rows
-    assert (hidden["key_fingerprint"] == FP).all() and hidden["err_Mv_pct"].isna().all()
-    # truth-derived per-row figures a plugin could invert with its own estimate
-    for col in ("iri_error_pct", "param_error_pct", "iri_true", "iri_est"):
-        assert hidden[col].isna().all(), col
-    page = (out / "index.html").read_text()
-    md = (out / "LEADERBOARD.md").read_text()
-    for text in (page, md):
-        assert f"key fingerprint {FP}" in text
-        assert "mve-nominal: median nRMSE hidden 0.1111, public 0.101" in text
-    assert "-7.5" not in page and "-6.5" not in page  # no per-parameter error of a hidden row
-
-
 def test_check_compares_hidden_with_hidden_and_public_with_public(mixed):
     public, hidden = split(mixed)
     assert check(public, mixed).compared == 9 and check(public, mixed).ok
@@ -108,13 +98,3 @@ def test_check_compares_hidden_with_hidden_and_public_with_public(mixed):
     worse = public.assign(rmse_m=public["rmse_m"] * 1.5)
     assert not check(worse, mixed).ok  # the check can fail
     assert check(worse, hidden).compared == 0  # a public run never meets hidden rows
-
-
-def test_render_csv_of_a_mixed_run_keeps_every_row_redacted_where_hidden(mixed):
-    from io import StringIO
-
-    df = pd.read_csv(StringIO(render(mixed, "csv")))
-    assert len(df) == 18
-    h = df[df["key_fingerprint"] == FP]
-    assert h["err_Mv_pct"].isna().all() and df[df["key_fingerprint"].isna()][
-        "err_Mv_pct"].notna().all()
