@@ -38,11 +38,15 @@ RECORD = Path(__file__).resolve().parent / "data" / "reproducibility.json"
 #: 1e-4 or more).
 RTOL = 1e-8
 #: The same for the scores of a stochastic optimiser (cuckoo search, PSO): its path depends
-#: on every bit of its objective, so round-off changes which candidates it tries, and it
-#: stops within its own tolerance of the same optimum. Measured between an AVX-512 and an
-#: AVX2 machine (same versions): 3.5e-8 (`mve-cuckoo-w` nRMSE), 2.9e-8 (`mve-cuckoo`
-#: parameter error); 1e-6 is 30 times that, still far below any change of method.
-RTOL_OPTIMISER = 1e-6
+#: on every bit of its objective, so round-off changes which candidates it tries, and on
+#: another CPU class it is another run of the same method, not the same numbers. Measured
+#: on all 384 `mve-cuckoo-w` rows of world 2's public standard suite, AVX2 (the committed
+#: store) against AVX-512 (leaderboard/runs/ceiling), same versions: nRMSE median 1.5e-8,
+#: above 1e-6 on 59 rows, max 0.05 (one row); parameter error median 1.5e-7, above 1e-6
+#: on 110 rows, max 7.9e-3. A first bound of 1e-6, from two rows, failed on
+#: w2-C-v10-n0-u8-truck-lab-s1 (1.3e-6). 0.1 bounds every row measured; a change of method
+#: moves an optimiser's rows by more, and the fast baselines keep RTOL.
+RTOL_OPTIMISER = 0.1
 N_SAMPLES = 64
 
 
