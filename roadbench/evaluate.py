@@ -42,7 +42,7 @@ from urllib.parse import urlparse
 from urllib.request import url2pathname
 
 from roadbench._version import __version__
-from roadbench.bench.sandbox import SANDBOX_PATH
+from roadbench.bench.sandbox import SANDBOX_PATH, system_binds
 from roadbench.bundle import Bundle, BundleError, canonical_name, read_bundle, sha256_hex
 
 __all__ = ["Limits", "Evaluation", "EvaluateError", "evaluate", "pinned_requirements",
@@ -271,13 +271,7 @@ def confined_prefix(py: Path, read_only: list[Path], writable: Path) -> list[str
     bwrap = offline_prefix()[0]
     cmd = [bwrap, "--unshare-all", "--die-with-parent", "--new-session", "--ro-bind",
            "/usr", "/usr"]
-    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
-        if os.path.islink(d):
-            cmd += ["--symlink", os.readlink(d), d]
-        elif os.path.isdir(d):
-            cmd += ["--ro-bind", d, d]
-    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
-        cmd += ["--ro-bind-try", f, f]
+    cmd += system_binds()
     cmd += ["--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp"]
     base = Path(subprocess.run([str(py), "-I", "-c", "import sys; print(sys.base_prefix)"],
                                capture_output=True, text=True, timeout=60,

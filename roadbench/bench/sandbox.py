@@ -230,13 +230,7 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
     cmd = [bwrap, *spaces, "--unshare-pid", "--unshare-net", "--unshare-ipc",
            "--unshare-uts", "--unshare-cgroup-try", "--die-with-parent",
            "--new-session", "--as-pid-1", "--clearenv", "--ro-bind", "/usr", "/usr"]
-    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
-        if os.path.islink(d):
-            cmd += ["--symlink", os.readlink(d), d]
-        elif os.path.isdir(d):
-            cmd += ["--ro-bind", d, d]
-    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
-        cmd += ["--ro-bind-try", f, f]
+    cmd += system_binds()
     cmd += ["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--size",
             str(_TMPFS_BYTES), "--tmpfs", "/tmp", "--perms", "1777", "--size",
             str(16 << 20), "--tmpfs", "/dev/shm"]
@@ -432,6 +426,20 @@ def _requirements(reported: Any) -> Any:
         return Requirements(**{k: tuple(v) for k, v in fields.items()})
     except (TypeError, ValueError):
         return Requirements()
+
+
+def system_binds() -> list[str]:
+    """bwrap arguments showing the host's system directories read-only (``/bin``, ``/lib``
+    ... as binds, or as the symlinks they are) and the few ``/etc`` files a Python needs."""
+    cmd: list[str] = []
+    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.islink(d):
+            cmd += ["--symlink", os.readlink(d), d]
+        elif os.path.isdir(d):
+            cmd += ["--ro-bind", d, d]
+    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
+        cmd += ["--ro-bind-try", f, f]
+    return cmd
 
 
 def plugin_sources() -> list[tuple[str, str]]:
