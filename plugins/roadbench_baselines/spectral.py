@@ -1,7 +1,12 @@
 """``whittle-rts``: vehicle and road level by likelihood, profile by the RTS smoother.
 
-The built-in that runs on every channel set, accelerations alone (the ``phone`` grade)
-included; nothing in it integrates an acceleration.
+The built-in for accelerations alone: it declares the ``phone`` grade (``requires``), the
+grade no other built-in but ``ml-wheelbase`` and ``ekf-augmented`` serves; nothing in it
+integrates an acceleration. Called directly it runs on any channel set, but on the four
+quick-w3 scenarios whose grade also measures displacements it cost 9.6-38.7 CPU-s per
+estimate against ``ml-wheelbase``'s 1.3-7.9 s, with a higher nRMSE on each (0.008-0.834
+against 0.000-0.774; ``roadbench run --suite quick-w3 --estimator whittle-rts --estimator
+ml-wheelbase``), so ``roadbench run`` does not schedule it on them.
 
 1. **Parameters and road level**: the maximum of the debiased Whittle likelihood of all
    the task's channels (:func:`roadbench.estimation.spectral.whittle_fit`): the half car's
@@ -37,7 +42,9 @@ class WhittleRTS(roadbench.Estimator):
 
     name = "whittle-rts"
     version = "1"
-    description = ("any sensor grade, accelerations alone included: vehicle parameters and "
+    #: accelerations alone: the phone grade (see the module docstring)
+    requires = roadbench.Requirements(sensors=("phone",))
+    description = ("accelerometers alone (the phone grade): vehicle parameters and "
                    "road level by the debiased Whittle likelihood of one road under both "
                    "wheels, profile by the RTS smoother of that vehicle")
 
