@@ -878,8 +878,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--secret-key", metavar="FILE", default=None,
                     help="the season's key (default: $ROADBENCH_SECRET_KEY)")
     ev.add_argument("--board", metavar="DIR", required=True,
-                    help="the published board (e.g. leaderboard/): its hidden.csv and "
-                    "baseline.csv are read, and it is re-published")
+                    help="the published board (e.g. leaderboard/): it is re-published "
+                    "from the season's store with the new rows")
     ev.add_argument("--store", metavar="DIR", required=True,
                     help="the season's hidden results, kept private (a run directory of "
                     "roadbench run --secret-key): the board is re-published from it and the "
@@ -891,8 +891,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--lock", metavar="F.txt", default=None,
                     help="pinned requirements (default requirements/lock.txt of the source "
                     "tree; without one, the pins of this environment)")
-    ev.add_argument("--suite", default="standard", metavar="NAME",
-                    help="the official suite (default standard)")
+    from roadbench.scenarios import OFFICIAL_SUITE
+
+    ev.add_argument("--suite", default=OFFICIAL_SUITE, metavar="NAME",
+                    help=f"the official suite (default {OFFICIAL_SUITE})")
     ev.add_argument("--first", type=_positive(int), default=None, metavar="N",
                     help="a trial evaluation on the suite's first N scenarios only (the "
                     "official one is the whole suite)")

@@ -44,6 +44,7 @@ from urllib.request import url2pathname
 from roadbench._version import __version__
 from roadbench.bench.sandbox import SANDBOX_PATH, system_binds
 from roadbench.bundle import Bundle, BundleError, canonical_name, read_bundle, sha256_hex
+from roadbench.scenarios import OFFICIAL_SUITE
 
 __all__ = ["Limits", "Evaluation", "EvaluateError", "evaluate", "pinned_requirements",
            "probe", "run_untrusted", "run_hidden_suite", "SUBMISSIONS"]
@@ -552,7 +553,7 @@ def _find_record(board: Path, sha: str, fingerprint: str, suite: str) -> dict | 
 
 def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *,
              store: str | Path | None = None, first: int | None = None,
-             work: str | Path | None = None, suite: str = "standard",
+             work: str | Path | None = None, suite: str = OFFICIAL_SUITE,
              wheelhouse: str | Path | None = None, lock: str | Path | None = None,
              roadbench_wheel: str | Path | None = None, limits: Limits | None = None,
              jobs: int | None = None, season: str | None = None) -> Evaluation:

@@ -247,3 +247,19 @@ def test_a_blank_score_says_why(tmp_path):
     rows = [r for r in _rows() if r["estimator"] != "reference"]
     df = load_results(_store(tmp_path / "noref", rows))
     assert "the anchor of score 100, `reference`, has no rows" in render(df, "md")
+
+
+def test_a_store_resumed_after_a_code_change_shows_the_newest_row_of_each_place(tmp_path):
+    """Rows of the same estimator and scenario computed by two versions of the code have
+    two keys (the code is part of a row's key): the board shows the later-written one,
+    one row per place, whatever its version or status."""
+    old = [{**r, "code": "c0de0ld"} for r in _rows()]
+    new = [{**r, "code": "c0de2ew", "version": "2", "nrmse": 0.07, "status": "ok",
+            "error": ""} for r in _rows() if r["estimator"] == "half"]
+    df = load_results(_store(tmp_path, old + new))
+    assert len(ResultsStore(tmp_path).frame()) == len(old) + len(new)  # both kept
+    assert len(df) == len(old)  # one per (estimator, scenario)
+    half = df[df["estimator"] == "half"]
+    assert set(half["version"]) == {"2"} and list(half["nrmse"]) == [0.07] * 3
+    broken = df[(df["estimator"] == "broken") & (df["status"] == "failed")]
+    assert len(broken) == 1  # untouched places keep their row

@@ -64,9 +64,23 @@ _NUMERIC = {*_METRICS, "wall_s", "cpu_s", "rmse_front_m", "rmse_rear_m", "rmse_r
             "iri_true", "iri_est", "speed", "noise_pct"}
 
 
+#: The fields that place a result on a board: a row's key without the code and version
+#: that computed it. A store resumed after the code changed holds the old rows beside the
+#: new ones; the board shows the newest of each place.
+PLACE = ("estimator", "scenario", "options", "vehicle_sha256", "scenario_config",
+         "key_fingerprint", "track", "chunk")
+
+
+def newest_per_place(df: pd.DataFrame) -> pd.DataFrame:
+    """The last-written row of every :data:`PLACE` in ``df`` (rows in store order)."""
+    cols = [c for c in PLACE if c in df.columns]
+    return df[~df[cols].astype(str).duplicated(keep="last")] if cols else df
+
+
 def load_results(path: str | Path, secret=None) -> pd.DataFrame:
     """Result rows of a run directory (its results.jsonl) or a CSV written by
-    ``roadbench leaderboard --format csv``; one row per key, DESIGN.md columns first.
+    ``roadbench leaderboard --format csv``; one row per place on the board (the newest
+    computation of it, :func:`newest_per_place`), DESIGN.md columns first.
     Hidden rows of a run directory are read only if they verify under ``secret``
     (:class:`~roadbench.bench.store.UnverifiedRowsError` otherwise)."""
     path = Path(path)
@@ -75,7 +89,7 @@ def load_results(path: str | Path, secret=None) -> pd.DataFrame:
     if path.is_dir():
         if not (path / RESULTS_FILE).exists():
             raise ValueError(f"{path} holds no {RESULTS_FILE}: not a roadbench run directory")
-        df = ResultsStore(path, secret=secret).frame()
+        df = newest_per_place(ResultsStore(path, secret=secret).frame())
     elif path.suffix == ".csv":
         if not path.exists():
             raise ValueError(f"results file not found: {path}")

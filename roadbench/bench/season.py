@@ -5,8 +5,8 @@ value is a measurement of that scenario's truth a later plugin could use (a prob
 profile's RMSE is linear in the hidden road). The page, the Markdown and the CSV of a
 hidden run therefore hold only per-estimator aggregates: medians with their 95 %
 bootstrap intervals, the score and rank, failure counts by fixed category, and median
-nRMSE per value of an axis (noise, speed, class) where that value has at least
-:data:`MIN_CELL` scenarios; every number rounded to :data:`DIGITS` significant digits.
+nRMSE per value of an axis (noise, speed, class, vehicle, sensor grade) where that value
+has at least :data:`MIN_CELL` scenarios; every number rounded to :data:`DIGITS` significant digits.
 No row, no per-scenario value, no worker-written text. Which season is shown is said by
 the key's fingerprint. See docs/security.md.
 """
@@ -25,7 +25,7 @@ __all__ = ["MIN_CELL", "DIGITS", "aggregates", "axis_medians", "failure_counts",
 MIN_CELL = 16
 #: Significant digits of every published hidden figure.
 DIGITS = 3
-_AXES = ("noise_pct", "speed", "road_class")
+_AXES = ("noise_pct", "speed", "road_class", "vehicle", "sensor")
 _COLUMNS = ("rank", "estimator", "version", "score", "score_lo", "score_hi",
             "nrmse_median", "nrmse_median_lo", "nrmse_median_hi", "rmse_m_median",
             "cpu_s_median", "failures", "scenarios")

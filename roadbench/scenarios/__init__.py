@@ -16,4 +16,8 @@ _EXPORTS = by_module({
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
-__all__ = sorted(_EXPORTS)
+#: The suite of the official (hidden) board's current season: ``roadbench evaluate``'s
+#: default (docs/results.md).
+OFFICIAL_SUITE = "standard"
+
+__all__ = sorted([*_EXPORTS, "OFFICIAL_SUITE"])

@@ -153,7 +153,7 @@ SUITES = {
                  "0-10 % noise, u5/u8 (CI baseline)"),
     "standard-v1": (_standard_v1, "the paper's world: noise {0,5,10} % x speed {5,15,25} m/s "
                     "x class {A,B,C} x unknowns {u5,u8} x seeds {0,1}: 108 scenarios "
-                    "(the committed leaderboard)"),
+                    "(the paper world's board)"),
     "paper": (_paper, "the cases of the paper's Tables 4-8 and Figs. 10-12, 5 seeds each"),
     "quick-w3": (_quick_w3, "world 3: 6 scenarios over its fleet, every sensor grade "
                  "(phone included), classes A/C, 10/25 m/s"),
