@@ -66,6 +66,24 @@ NOT_RUN: dict[str, str] = {
         "the official hidden run needs the maintainers' key, which never enters the project",
     'roadbench leaderboard "$HIDDEN" --publish leaderboard --public leaderboard/runs/standard':
         "it reads the maintainers' hidden run above",
+    "roadbench run --suite standard --estimator mve-nominal --estimator axle-displacement "
+    "--estimator ekf-augmented --estimator mve-cuckoo --estimator mve-pso --estimator "
+    "mve-cuckoo-w --estimator mve-cuckoo-j1 --out leaderboard/runs/standard --jobs 2":
+        "the official board's public run: its committed rows' estimates alone sum to 6 156 s "
+        "of wall time (rows are keyed by the code, so later code computes them again)",
+    "roadbench run --suite standard-v1 --estimator mve-nominal --estimator axle-displacement "
+    "--estimator ekf-augmented --estimator mve-cuckoo --estimator mve-pso --estimator "
+    "mve-cuckoo-w --estimator mve-cuckoo-j1 --out leaderboard/runs/standard-v1 --jobs 2":
+        "the paper world's board run: its committed rows' estimates alone sum to 1 332 s of "
+        "wall time, plus 108 drives",
+    "roadbench run --online --suite standard-v1 --estimator mve-causal --estimator "
+    "axle-displacement --out leaderboard/runs/online":
+        "the online track of 108 scenarios: its committed rows' estimates sum to 708 s",
+    "roadbench run --suite standard --estimator ekf-augmented --out leaderboard/runs/standard "
+    "--jobs 2": "the standard suite's public rows of one estimator, with the oracle and the "
+                "reference: 23 min on two cores",
+    "roadbench leaderboard leaderboard/runs/standard --format csv --out leaderboard/baseline.csv":
+        "it re-makes the committed baseline from the run above",
 }
 
 _FENCE = re.compile(r"^```(\w*)\s*$")

@@ -119,11 +119,25 @@ def test_phone_noise_free_recovers_the_road_like_the_oracle(cache):
     assert mine["param_error_pct"] < 10.0
 
 
-@pytest.mark.ci  # one estimate per grade (about a minute each on a busy machine)
-@pytest.mark.parametrize("grade", ["ideal", "lab", "mems"])
+def test_the_runner_schedules_it_on_the_phone_grade_only():
+    """Its declaration (``requires``): usable on every phone scenario of standard-w3 and on
+    none of the other grades', checked on the scenario ids alone."""
+    from roadbench.bench.capabilities import unmet
+    from roadbench.scenarios.scenario import Scenario
+    from roadbench.scenarios.suites import suite_ids
+
+    cls = get_estimator("whittle-rts").cls
+    ids = suite_ids("standard-w3")
+    usable = {i for i in ids if unmet(cls, Scenario.parse(i)) is None}
+    assert usable == {i for i in ids if "-phone-" in i} and len(usable) == 80
+
+
+@pytest.mark.ci  # about two minutes on a busy machine
+@pytest.mark.parametrize("grade", ["lab"])
 def test_runs_on_every_grade(cache, grade):
-    """Every sensor grade, displacements included: a valid estimate, the IRI within 10 %
-    of the true profile's."""
+    """Called directly, on a grade that also measures displacements (the runner schedules
+    it on the phone grade only, above; the cost of the others is in its module's
+    docstring): a valid estimate, the IRI within 10 % of the true profile's."""
     task, truth = make_task(f"w3-A-v10-n5-u8-escort-{grade}-s0", cache)
     est = validate_estimate(get_estimator("whittle-rts").cls().estimate(task), task)
     s = score(task, truth, est)
