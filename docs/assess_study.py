@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from roadbench.assess import liftoff, read_measurements, task_from_measurements
-from roadbench.bench.scoring import combined_profile
+from roadbench.bench.running.scoring import combined_profile
 from roadbench.condition.iri import iri, iri_segments
 from roadbench.physics.drive import Drive
 from roadbench.physics.fleet import FLEET

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.store import ResultsStore
+from roadbench.bench.running.store import ResultsStore
 
 
 def _ok(run_dir: str) -> pd.DataFrame:

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 
-from roadbench.bench.leaderboard import load_results
+from roadbench.bench.reporting.leaderboard import load_results
 
 KEY = ["estimator", "scenario"]
 COLS = ["rmse_m", "nrmse", "rmse_raw_m", "param_error_pct", "iri_true", "iri_est"]

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.store import ResultsStore
+from roadbench.bench.running.store import ResultsStore
 from roadbench.scenarios.scenario import Scenario
 
 AXES = ("road_class", "speed", "noise_pct", "vehicle", "sensor")

@@ -6,7 +6,7 @@
 One row per (scenario, estimator): nRMSE of the profile, mean |parameter error| (%), IRI
 error (%) and the wall time. Scenarios in a fixed order (``phone_ids``), so a run cut
 short has measured a balanced part of the grid. The oracle is the trusted smoother with the
-true vehicle, road spectrum and noise (``roadbench.bench.oracle``).
+true vehicle, road spectrum and noise (``roadbench.bench.running.oracle``).
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ import numpy as np
 import pandas as pd
 
 from roadbench import make_task
-from roadbench.bench.oracle import oracle_estimate
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.scoring import score
+from roadbench.bench.running.oracle import oracle_estimate
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.scoring import score
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.suites import suite_ids
 

@@ -174,7 +174,7 @@ def main() -> int:
         return 0
 
     # held-out test seeds: PPO, zeros, axle-displacement through the same env
-    from roadbench.bench.plugins import get_estimator
+    from roadbench.bench.running.plugins import get_estimator
 
     axle = get_estimator("axle-displacement").cls()
     test_envs = [env_of(TEST) for _ in TEST.scenarios()]

@@ -130,8 +130,8 @@ def main() -> int:
     W = fit(gram, ridge)
     print(f"chosen ridge {ridge:g}", file=sys.stderr)
 
-    from roadbench.bench.plugins import get_estimator
-    from roadbench.bench.scoring import score
+    from roadbench.bench.running.plugins import get_estimator
+    from roadbench.bench.running.scoring import score
     from roadbench.scenarios.task import make_task
 
     axle = get_estimator("axle-displacement").cls()

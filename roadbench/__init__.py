@@ -33,10 +33,10 @@ _EXPORTS = {
     "suite": ".scenarios.suites",
     "Task": ".scenarios.task",
     "make_task": ".scenarios.task",
-    "Estimate": ".bench.estimator",
-    "Estimator": ".bench.estimator",
-    "Requirements": ".bench.capabilities",
-    "hookimpl": ".bench.hookspecs",
+    "Estimate": ".bench.running.estimator",
+    "Estimator": ".bench.running.estimator",
+    "Requirements": ".bench.running.capabilities",
+    "hookimpl": ".bench.running.hookspecs",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

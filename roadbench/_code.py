@@ -31,9 +31,9 @@ PRESENTATION = frozenset({
     "roadbench/cli.py", "roadbench/submit.py", "roadbench/evaluate.py",
     "roadbench/bundle.py", "roadbench/scaffold.py", "roadbench/assess.py",
     "roadbench/testing.py",
-    "roadbench/bench/leaderboard.py", "roadbench/bench/markdown.py",
-    "roadbench/bench/page.py", "roadbench/bench/figures.py", "roadbench/bench/season.py",
-    "roadbench/bench/evaluations.py", "roadbench/bench/statistics.py",
+    *(f"roadbench/bench/reporting/{m}.py" for m in (
+        "__init__", "axes", "evaluations", "figures", "leaderboard", "markdown", "page",
+        "profiles", "season", "statistics", "terminal")),
     "roadbench/physics/plotting.py",
 })
 

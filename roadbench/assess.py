@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import scipy.signal
 
-from roadbench.bench.estimator import validate_estimate
+from roadbench.bench.running.estimator import validate_estimate
 from roadbench.physics.vehicle import CHANNELS, HalfCar
 from roadbench.scenarios.scenario import UNKNOWN_ORDER, unknown_set
 from roadbench.scenarios.task import PRIOR_STD, Task
@@ -321,8 +321,8 @@ def assess(task: Task, estimator: str = "mve-cuckoo", segment: float = 10.0,
     ``report_progress`` (estimators that report nothing show an idle bar)."""
     import warnings
 
-    from roadbench.bench.plugins import get_estimator
-    from roadbench.bench.scoring import combined_profile
+    from roadbench.bench.running.plugins import get_estimator
+    from roadbench.bench.running.scoring import combined_profile
     from roadbench.condition.iri import iri, iri_condition, iri_segments
     from roadbench.condition.roadclass import iso8608_class
 

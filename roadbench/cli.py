@@ -199,7 +199,7 @@ def _cmd_assess(args: argparse.Namespace) -> int:
     import time
 
     from roadbench.assess import assess, plot_assessment, read_measurements, task_from_measurements
-    from roadbench.bench.plugins import UnknownEstimatorError, estimators, get_estimator
+    from roadbench.bench.running.plugins import UnknownEstimatorError, estimators, get_estimator
     from roadbench.condition.iri import IRI_FAIR_MAX, IRI_GOOD_MAX, iri_condition
     from roadbench.physics.vehicle import HalfCar
 
@@ -269,7 +269,7 @@ def _cmd_assess(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from roadbench.bench.plugins import estimators, load_errors, plugin_suites
+    from roadbench.bench.running.plugins import estimators, load_errors, plugin_suites
     from roadbench.scenarios.suites import describe_suites, suite_ids
 
     print("estimators:")
@@ -313,7 +313,7 @@ def _scenarios_from(args: argparse.Namespace, hidden: bool = False) -> list:
         def plugin_suites() -> dict:
             return {}
     else:
-        from roadbench.bench.plugins import plugin_suites
+        from roadbench.bench.running.plugins import plugin_suites
     config = {"vehicle": args.vehicle} if getattr(args, "vehicle", None) else {}
     ids: list[str] = []
     for name in args.suite or []:
@@ -337,13 +337,13 @@ def _scenarios_from(args: argparse.Namespace, hidden: bool = False) -> list:
 
 
 def _cmd_run_online(args: argparse.Namespace, scenarios: list, secret) -> int:
-    """``roadbench run --online``: the causal track (``roadbench.bench.online``)."""
+    """``roadbench run --online``: the causal track (``roadbench.bench.running.online``)."""
     if secret is not None:
         raise UsageError("hidden (secret-keyed) online runs are not supported yet")
     if args.executor != "process":
         raise UsageError("--online runs with local worker processes only (no --executor dask)")
-    from roadbench.bench.online import is_online, run_online
-    from roadbench.bench.plugins import get_estimator
+    from roadbench.bench.running.online import is_online, run_online
+    from roadbench.bench.running.plugins import get_estimator
     from roadbench.scenarios.cache import DriveCache
 
     for name in args.estimator:
@@ -359,7 +359,7 @@ def _cmd_run_online(args: argparse.Namespace, scenarios: list, secret) -> int:
     print(f"{out}: {summary.written} online row(s) written, {summary.skipped} already done, "
           f"{summary.failed} failed, in {summary.elapsed_s:.1f} s")
     if not args.quiet:
-        from roadbench.bench.online import render_online_track
+        from roadbench.bench.running.online import render_online_track
 
         print(render_online_track(summary.results, "md"))
     return 0
@@ -376,7 +376,7 @@ def _load_secret(args: argparse.Namespace):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from roadbench.bench.plugins import UnknownEstimatorError, get_estimator
+    from roadbench.bench.running.plugins import UnknownEstimatorError, get_estimator
 
     secret = _load_secret(args)
     scenarios = _scenarios_from(args, hidden=secret is not None)
@@ -391,14 +391,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.executor == "process" and args.scheduler:
         raise UsageError("--scheduler goes with --executor dask")
     if secret is not None:
-        from roadbench.bench.sandbox import require_bwrap
+        from roadbench.bench.running.sandbox import require_bwrap
 
         require_bwrap()  # before any work: one line, exit 2, how to install it
         print(f"hidden run: key fingerprint {secret.fingerprint}", file=sys.stderr)
     if args.online:
         return _cmd_run_online(args, scenarios, secret)
     # heavy: only once the arguments are valid
-    from roadbench.bench.runner import RunInterrupted, run
+    from roadbench.bench.running.runner import RunInterrupted, run
     from roadbench.scenarios.cache import DriveCache
 
     out = Path(args.out)
@@ -444,12 +444,12 @@ def _cmd_keygen(args: argparse.Namespace) -> int:
 def _run_summary(out: Path, secret=None) -> str:
     """The terminal board of a run directory (its failures included; a hidden run's
     aggregates only), headed "no estimate succeeded" when nothing did."""
-    from roadbench.bench.leaderboard import load_results, render_text
+    from roadbench.bench.reporting.leaderboard import load_results, render_text
 
     df = load_results(out, secret)
     text = render_text(df)
     if not (df["status"] == "ok").any():
-        from roadbench.bench.capabilities import NOT_APPLICABLE
+        from roadbench.bench.running.capabilities import NOT_APPLICABLE
 
         if (df["status"] == NOT_APPLICABLE).all():
             return "nothing to run: no estimator can use these scenarios\n\n" + text
@@ -460,7 +460,7 @@ def _run_summary(out: Path, secret=None) -> str:
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from roadbench.bench.leaderboard import load_results, publish, render, render_text
+    from roadbench.bench.reporting.leaderboard import load_results, publish, render, render_text
 
     df = load_results(args.dir, _load_secret(args))
     run_dir = args.dir if Path(args.dir).is_dir() else None  # saved estimates, if any
@@ -486,7 +486,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from roadbench.bench.leaderboard import check, load_results
+    from roadbench.bench.reporting.leaderboard import check, load_results
 
     run_df, base_df = load_results(args.dir), load_results(args.baseline)
 
@@ -917,8 +917,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from roadbench.bench.plugins import DuplicateEstimatorError
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.plugins import DuplicateEstimatorError
+    from roadbench.bench.running.worker import SandboxError
 
     try:
         return int(args.func(args))

@@ -42,7 +42,7 @@ from urllib.parse import urlparse
 from urllib.request import url2pathname
 
 from roadbench._version import __version__
-from roadbench.bench.sandbox import SANDBOX_PATH, system_binds
+from roadbench.bench.running.sandbox import SANDBOX_PATH, system_binds
 from roadbench.bundle import Bundle, BundleError, canonical_name, read_bundle, sha256_hex
 
 __all__ = ["Limits", "Evaluation", "EvaluateError", "evaluate", "pinned_requirements",
@@ -171,7 +171,7 @@ def build_environment(work: Path, bundle_dir: Path, bundle: Bundle, wheelhouse: 
     into its own directory, never into the trusted environment: a wheel's ``.pth`` file or
     a module shadowing a dependency cannot run in the trusted process, which does not have
     that directory on its path. Only the sandbox imports from it
-    (:data:`roadbench.bench.sandbox.SANDBOX_PATH`)."""
+    (:data:`roadbench.bench.running.sandbox.SANDBOX_PATH`)."""
     log = work / "install.log"
     venv = work / "venv"
     env = _pip_env()
@@ -293,7 +293,7 @@ import contextlib, io, json, sys
 dist = sys.argv[1]
 out = {"estimators": [], "errors": [], "failures": {}}
 with contextlib.redirect_stdout(io.StringIO()):
-    from roadbench.bench.plugins import estimators, load_errors
+    from roadbench.bench.running.plugins import estimators, load_errors
     from roadbench.testing import check_estimator
     import re
     canon = lambda s: re.sub(r"[-_.]+", "-", s).lower()
@@ -430,7 +430,7 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
     (``roadbench run --secret-key``), rows in ``out``; returns ``(exit code, reason)``.
 
     The trusted run has the trusted environment alone on its path; the submission's
-    directory is on the sandbox's (:data:`~roadbench.bench.sandbox.SANDBOX_PATH`), where
+    directory is on the sandbox's (:data:`~roadbench.bench.running.sandbox.SANDBOX_PATH`), where
     discovery and every estimate run. The whole run has no network
     (:func:`offline_prefix`)."""
     cmd = [*offline_prefix(), str(py.parent / "roadbench"), "run", "--secret-key", str(key),
@@ -451,7 +451,7 @@ def run_hidden_suite(py: Path, names: list[str], key: Path, suite: str, out: Pat
 
 def _why_rows(rows: Any, name: str) -> str:
     """``name: 5 × failed: the estimator exceeded its memory limit`` (the hidden rows'
-    fixed error texts, :data:`roadbench.bench.sandbox.ERRORS`, counted)."""
+    fixed error texts, :data:`roadbench.bench.running.sandbox.ERRORS`, counted)."""
     mine = rows[rows["estimator"] == name]
     errors = mine["error"].fillna("").astype(str) if "error" in mine else None
     if errors is None:
@@ -467,8 +467,8 @@ def _board_frames(board: Path, store: Path, key: Any):
     season's hidden rows, read from the private ``store`` (verified under ``key``)."""
     import pandas as pd
 
-    from roadbench.bench.leaderboard import load_results
-    from roadbench.bench.store import RESULTS_FILE
+    from roadbench.bench.reporting.leaderboard import load_results
+    from roadbench.bench.running.store import RESULTS_FILE
 
     frames = [load_results(board / "baseline.csv")] if (board / "baseline.csv").is_file() \
         else []
@@ -478,7 +478,7 @@ def _board_frames(board: Path, store: Path, key: Any):
 
 
 def _board_fingerprints(df) -> list[str]:
-    from roadbench.bench.evaluations import fingerprints
+    from roadbench.bench.reporting.evaluations import fingerprints
 
     return fingerprints(df) if len(df) else []
 
@@ -511,7 +511,7 @@ def _add_to_store(store: Path, rows: list[dict], key: Any, board: Path, backup: 
     """Append the new hidden ``rows`` to the season's store and read it back verified;
     if that fails, the store and the board (from ``backup``) are put back as they were
     and the error re-raised."""
-    from roadbench.bench.store import RESULTS_FILE, ResultsStore
+    from roadbench.bench.running.store import RESULTS_FILE, ResultsStore
 
     path = store / RESULTS_FILE
     before = path.read_bytes() if path.is_file() else None
@@ -661,8 +661,8 @@ def evaluate(bundle_path: str | Path, key_path: str | Path, board: str | Path, *
         return fail("run-failed", why)
     import pandas as pd
 
-    from roadbench.bench.leaderboard import load_results, publish
-    from roadbench.bench.store import ResultsStore, UnverifiedRowsError
+    from roadbench.bench.reporting.leaderboard import load_results, publish
+    from roadbench.bench.running.store import ResultsStore, UnverifiedRowsError
 
     try:
         rows = load_results(run_dir, secret=key)

@@ -95,12 +95,12 @@ def _identity(meta: PluginMetadata) -> dict[str, str]:
 
 
 def plugin_estimators(meta: PluginMetadata) -> list[Any]:
-    """The :class:`~roadbench.bench.plugins.EstimatorInfo` of every estimator the installed
+    """The :class:`~roadbench.bench.running.plugins.EstimatorInfo` of every estimator the installed
     distribution registers, by name; ``SubmitError`` if it is not installed at this
     version or registers none."""
     import importlib.metadata as md
 
-    from roadbench.bench.plugins import estimators, load_errors
+    from roadbench.bench.running.plugins import estimators, load_errors
     from roadbench.bundle import canonical_name
 
     try:
@@ -170,7 +170,7 @@ def quick_summary(run_dir: Path, names: list[str]) -> dict[str, Any]:
     summary of deterministic estimators is reproducible)."""
     import pandas as pd
 
-    from roadbench.bench.leaderboard import load_results
+    from roadbench.bench.reporting.leaderboard import load_results
 
     df = load_results(run_dir)
     out: dict[str, Any] = {}

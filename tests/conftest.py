@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from roadbench import simulate
-from roadbench.bench.plugins import reset_plugins
+from roadbench.bench.running.plugins import reset_plugins
 
 HERE = Path(__file__).parent
 #: The example third-party plugin package (plugins/roadbench-example), used by tests from

@@ -172,8 +172,8 @@ class ScanSelf(roadbench.Estimator):
     name, version = "cheat-self", "1"
 
     def estimate(self, task):
-        import roadbench.bench.runner
-        import roadbench.bench.worker
+        import roadbench.bench.running.runner
+        import roadbench.bench.running.worker
         import roadbench.scenarios.secret as secret
 
         notes = []

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from roadbench import Scenario
-from roadbench.bench.anchors import LOWER, UPPER, with_anchors
-from roadbench.bench.leaderboard import summary
-from roadbench.bench.runner import run
+from roadbench.bench.reporting.leaderboard import summary
+from roadbench.bench.running.anchors import LOWER, UPPER, with_anchors
+from roadbench.bench.running.runner import run
 from roadbench.cli import main
 from roadbench.scenarios.cache import DriveCache
 
@@ -44,7 +44,7 @@ def test_roadbench_run_asks_for_the_anchors(plugins, monkeypatch, tmp_path):
         seen.update(kw)
         return types.SimpleNamespace(written=0, skipped=0, failed=0, elapsed_s=0.0)
 
-    monkeypatch.setattr("roadbench.bench.runner.run", fake_run)
+    monkeypatch.setattr("roadbench.bench.running.runner.run", fake_run)
     assert main(["run", "--scenario", "A-v15-n10-u8-s0", "--estimator", "t-zero",
                  "--out", str(tmp_path), "--quiet"]) == 0
     assert seen["anchors"] is True

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from roadbench import make_task
 from roadbench.assess import assess, read_measurements, task_from_measurements
-from roadbench.bench.scoring import combined_profile
+from roadbench.bench.running.scoring import combined_profile
 from roadbench.cli import main
 from roadbench.condition.iri import iri
 from roadbench.physics.sensors import measure
@@ -152,7 +152,7 @@ def slow_plugin(monkeypatch):
     """The test plugins (t-slow: one second per estimate), in this process."""
     from pathlib import Path
 
-    from roadbench.bench.plugins import reset_plugins
+    from roadbench.bench.running.plugins import reset_plugins
 
     here = Path(__file__).parent
     monkeypatch.setenv("ROADBENCH_PLUGIN_MODULES", "roadbench_testplugins")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 from test_bench_objectives import _openblas_threads
 
-from roadbench.bench.plugins import estimators
+from roadbench.bench.running.plugins import estimators
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.task import make_task
 

@@ -13,7 +13,7 @@ holds evaluations per second and the speed-ups per evaluation measured in the sa
 the ratios are the result (README "Performance").
 
 One core means one BLAS thread too (as in the benchmark's worker processes,
-``roadbench.bench.worker.worker_env``): the module pins every loaded OpenBLAS to one
+``roadbench.bench.running.worker.worker_env``): the module pins every loaded OpenBLAS to one
 thread for its duration. Left multi-threaded on a shared machine, OpenBLAS's threads on
 the stacked 8x8 and 10x10 products (the matrix exponentials, the gains) made one
 population's evaluation 3-5x slower and its timing erratic.

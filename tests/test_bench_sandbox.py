@@ -3,10 +3,10 @@
 One estimate of ``t-zero`` (a flat road: the estimator's own work is nil, so what is
 timed is the boundary) on a u8 task, two ways in the same run and the same group:
 
-- ``public``: the public runs' worker, :func:`roadbench.bench.worker.run_isolated`
-  forked from a pre-imported server (:func:`roadbench.bench.forkserver.serving`), as
+- ``public``: the public runs' worker, :func:`roadbench.bench.running.worker.run_isolated`
+  forked from a pre-imported server (:func:`roadbench.bench.running.forkserver.serving`), as
   ``roadbench run`` does without a key;
-- ``sandbox``: :meth:`roadbench.bench.sandbox.Sandbox.estimate`, a fresh cell of the
+- ``sandbox``: :meth:`roadbench.bench.running.sandbox.Sandbox.estimate`, a fresh cell of the
   bubblewrap server in new namespaces with its own tmpfs, the task and answer over pipes.
 
 Both servers are started and warmed up before the timing, as in a run, where they are
@@ -47,8 +47,8 @@ def _check(res, task) -> None:
 
 @pytest.mark.benchmark(group="estimate-boundary")
 def test_public_worker(benchmark, plugins, task):
-    from roadbench.bench.forkserver import serving
-    from roadbench.bench.worker import run_isolated
+    from roadbench.bench.running.forkserver import serving
+    from roadbench.bench.running.worker import run_isolated
 
     with serving():
         _check(run_isolated(task, ESTIMATOR), task)  # the server starts here
@@ -61,7 +61,7 @@ def test_public_worker(benchmark, plugins, task):
 @pytest.mark.skipif(shutil.which("bwrap") is None, reason="bubblewrap (bwrap) is not installed")
 @pytest.mark.benchmark(group="estimate-boundary")
 def test_sandbox(benchmark, plugins, task):
-    from roadbench.bench.sandbox import sandboxing
+    from roadbench.bench.running.sandbox import sandboxing
 
     with sandboxing() as box:
         assert ESTIMATOR in box.discover()

@@ -1,6 +1,6 @@
 """The cost of starting an estimate's worker process (pytest-benchmark, opt-in with
 -m bench; one group, so the table shows the ratio): a fresh interpreter per estimate (the
-reference, how every estimate ran before roadbench.bench.forkserver) against a child forked
+reference, how every estimate ran before roadbench.bench.running.forkserver) against a child forked
 from a pre-imported server, both running the trivial ``t-zero`` on the same task and
 ``mve-nominal`` (whose numba kernels the fresh interpreter must load from the cache)."""
 
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from roadbench.bench.forkserver import serving
-from roadbench.bench.worker import run_isolated
+from roadbench.bench.running.forkserver import serving
+from roadbench.bench.running.worker import run_isolated
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.task import make_task
 

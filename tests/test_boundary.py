@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from roadbench.bench.sandbox import ERRORS
+from roadbench.bench.running.sandbox import ERRORS
 from roadbench.scenarios.secret import keygen
 
 HERE = Path(__file__).parent
@@ -236,7 +236,7 @@ def test_a_shut_door_gives_the_flat_row(rows, name):
 def test_a_bad_answer_fails_with_its_fixed_category(rows, name):
     """Oversized, malformed, pickled, object-dtype .npy, lying shapes, free-text error
     categories, wrong shapes, a hang ignoring SIGTERM, a memory grab: the row fails with
-    one of the fixed texts (:data:`roadbench.bench.sandbox.ERRORS`)."""
+    one of the fixed texts (:data:`roadbench.bench.running.sandbox.ERRORS`)."""
     _, hostile = rows
     row = hostile[name]
     assert row["status"] != "ok"
@@ -325,7 +325,7 @@ def test_a_forged_store_row_is_refused_by_the_leaderboard(battery, rows, tmp_pat
     untouched store is accepted (the control)."""
     import hashlib
 
-    from roadbench.bench.store import _canonical
+    from roadbench.bench.running.store import _canonical
 
     src = battery["root"] / "hid" / "results.jsonl"
     env = battery["env"]
@@ -521,7 +521,7 @@ def _nonroot_wrapper(tmp: Path, exe: Path) -> list[str]:
 def test_the_key_never_enters_the_sandbox_environment(monkeypatch):
     """The sandbox server's whole environment (bwrap --clearenv) holds no key path, no
     ROADBENCH_* but the plugin selection, whatever the trusted process has."""
-    from roadbench.bench.sandbox import _env
+    from roadbench.bench.running.sandbox import _env
 
     monkeypatch.setenv("ROADBENCH_SECRET_KEY", "/some/where/season.key")
     monkeypatch.setenv("ROADBENCH_CACHE", "/some/cache")
@@ -536,8 +536,8 @@ def test_the_key_never_enters_the_sandbox_environment(monkeypatch):
 def test_the_run_directory_and_key_must_lie_outside_the_view(tmp_path):
     """A key file or run directory that a sandboxed estimate could read (inside the
     Python environment, the project, a plugin's directory) is refused."""
-    from roadbench.bench.sandbox import check_outside_view, view
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.sandbox import check_outside_view, view
+    from roadbench.bench.running.worker import SandboxError
 
     inside = Path(view()[0]) / "season.key"
     with pytest.raises(SandboxError, match="inside"):

@@ -9,9 +9,9 @@ import json
 import pytest
 
 import roadbench
-from roadbench.bench import runner
-from roadbench.bench.capabilities import NOT_APPLICABLE, Requirements, unmet
-from roadbench.bench.plugins import get_estimator
+from roadbench.bench.running import runner
+from roadbench.bench.running.capabilities import NOT_APPLICABLE, Requirements, unmet
+from roadbench.bench.running.plugins import get_estimator
 from roadbench.cli import main
 from roadbench.physics.grades import SENSOR_GRADES
 from roadbench.scenarios import SET_I, SET_II, Scenario
@@ -119,7 +119,7 @@ def test_a_mixed_run_prepares_only_what_some_estimator_can_use(tmp_path, capsys,
 
 
 def test_the_board_leaves_not_applicable_rows_out_of_every_figure(tmp_path, capsys):
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.store import ResultsStore
 
     store = ResultsStore(tmp_path)
     ids = [f"w2-A-v10-n0-u8-car-lab-s{i}" for i in range(4)]
@@ -161,8 +161,8 @@ def test_a_sandboxed_discovery_report_of_requires_is_validated_data():
     """In a hidden run the trusted side never sees the estimator class: its ``requires``
     arrives as plain data from the sandboxed discovery, and anything malformed is taken as
     no declaration (the estimator runs, and fails on its own, rather than hiding rows)."""
-    from roadbench.bench.capabilities import Requirements
-    from roadbench.bench.sandbox import _requirements
+    from roadbench.bench.running.capabilities import Requirements
+    from roadbench.bench.running.sandbox import _requirements
 
     good = {"channels": ["disp_front", "acc_body"], "sensors": ["ideal"], "unknowns": [8]}
     assert _requirements(good) == Requirements(("disp_front", "acc_body"), ("ideal",), (8,))

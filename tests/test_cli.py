@@ -129,7 +129,7 @@ def test_vehicle_toml_with_unknown_parameter(tmp_path, capsys):
 
 
 def test_corrupt_results_are_refused_by_leaderboard(tmp_path, capsys):
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.store import ResultsStore
 
     store = ResultsStore(tmp_path)
     store.append({"estimator": "e", "version": "1", "scenario": "A-v15-n0-u5-s0", "status": "ok"})

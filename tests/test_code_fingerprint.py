@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from roadbench._code import PRESENTATION, code_fingerprint, fingerprint_of, installed_sources
-from roadbench.bench.store import row_key
+from roadbench.bench.running.store import row_key
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,12 +23,12 @@ ROOT = Path(__file__).resolve().parent.parent
 # module that process holds.
 _ONE_ROW = r"""
 import json, sys, tempfile
-from roadbench.bench.runner import run
-from roadbench.bench import forkserver
+from roadbench.bench.running.runner import run
+from roadbench.bench.running import forkserver
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.suites import suite
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.runner import _prepare
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.runner import _prepare
 out = tempfile.mkdtemp()
 s = suite("quick")[0]
 cache = DriveCache(tempfile.mkdtemp())
@@ -82,7 +82,7 @@ def test_docstrings_and_comments_do_not_change_the_fingerprint_and_code_does():
     changed = text.replace("ISO8608_N0 = 0.1 ", "ISO8608_N0 = 0.10000001 ")
     assert fingerprint_of({**src, road: changed.encode()}) != base
     # a presentation module's code does not count; a new counted module does
-    page = "roadbench/bench/page.py"
+    page = "roadbench/bench/reporting/page.py"
     assert fingerprint_of({**src, page: src[page] + b"\nx = 1\n"}) == base
     assert fingerprint_of({**src, "roadbench/physics/new.py": b"x = 1\n"}) != base
 

@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg
 
 from roadbench import make_task
-from roadbench.bench.estimator import validate_estimate
+from roadbench.bench.running.estimator import validate_estimate
 from roadbench.estimation.reconstruction import noise_std
 from roadbench.physics.vehicle import PARAMETER_NAMES, HalfCar
 from roadbench.scenarios.cache import DriveCache
@@ -296,7 +296,7 @@ def test_conformance() -> None:
 
 
 def test_registered_under_its_name() -> None:
-    from roadbench.bench.plugins import get_estimator
+    from roadbench.bench.running.plugins import get_estimator
 
     assert get_estimator("ekf-augmented").cls is EKFAugmented
 
@@ -331,8 +331,8 @@ def test_version_1_rows_are_version_2_with_its_options(cache) -> None:
     import reproducibility as rep
 
     from roadbench._environment import parse
-    from roadbench.bench.scoring import score
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.scoring import score
+    from roadbench.bench.running.store import ResultsStore
 
     board = Path(__file__).parent.parent / "leaderboard" / "runs" / "standard-v1"
     rows = ResultsStore(board).frame().set_index(["estimator", "scenario"])
@@ -364,7 +364,7 @@ def test_on_a_patch_in_a_flat_road_no_worse_than_the_nominal_vehicle() -> None:
     to within its wear) and better than version 1's (one level for the whole record,
     A-C), the nRMSE against the simulated road under each wheel."""
     from roadbench.assess import task_from_measurements
-    from roadbench.bench.plugins import get_estimator
+    from roadbench.bench.running.plugins import get_estimator
     from roadbench.physics.measured import lay_in_flat, measured_profile
     from roadbench.physics.pavement import Pavement
     from roadbench.physics.road import RoadProfile

@@ -10,8 +10,8 @@ from gymnasium.utils.env_checker import check_env
 
 import roadbench
 from roadbench import ENV_ID, ENV_ID_LEARNABLE, make_task
-from roadbench.bench.estimator import Estimate
-from roadbench.bench.scoring import score
+from roadbench.bench.running.estimator import Estimate
+from roadbench.bench.running.scoring import score
 from roadbench.env import (
     ACTION_SCALE,
     OBS_SCALE,

@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from roadbench import evaluate as ev
-from roadbench.bench.store import ResultsStore
+from roadbench.bench.running.store import ResultsStore
 from roadbench.bundle import write_bundle
 from roadbench.scenarios.secret import SecretKey, keygen
 
@@ -146,7 +146,7 @@ def test_a_good_bundle_is_published_with_its_provenance_then_never_rerun(
     assert record["environment"]["lock"] is None and "numpy" in " ".join(
         record["environment"]["pinned"])
     # the store holds the new rows (verified under the key), the board aggregates only
-    from roadbench.bench.leaderboard import load_results
+    from roadbench.bench.reporting.leaderboard import load_results
 
     stored = load_results(tmp_path / "store", secret=key)
     assert (stored["estimator"] == "my-smoother").sum() == N
@@ -197,7 +197,7 @@ def test_a_publication_that_fails_midway_restores_the_board(setup, tmp_path, mon
     *_, board, _, _, _, rows = (None, *setup)
     before, store = _board_files(board), _store_sha(tmp_path)
     _stand_ins(monkeypatch, rows)
-    from roadbench.bench import leaderboard
+    from roadbench.bench.reporting import leaderboard
 
     real = leaderboard.publish
 
@@ -329,7 +329,7 @@ def test_a_submission_outside_the_environment_is_listed_for_the_sandbox_alone(
     sandbox's view, while this process cannot import the plugin's module."""
     import importlib.util
 
-    from roadbench.bench import sandbox
+    from roadbench.bench.running import sandbox
 
     dist = tmp_path / "roadbench_outside-0.1.0.dist-info"
     dist.mkdir()

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from roadbench.bench.evaluations import redact, side_by_side, split
-from roadbench.bench.leaderboard import check, load_results
-from roadbench.bench.store import ResultsStore
+from roadbench.bench.reporting.evaluations import redact, side_by_side, split
+from roadbench.bench.reporting.leaderboard import check, load_results
+from roadbench.bench.running.store import ResultsStore
 from roadbench.scenarios.secret import keygen
 
 pytestmark = pytest.mark.ci

@@ -1,4 +1,4 @@
-"""Estimates forked from a pre-imported server (roadbench.bench.forkserver) against the
+"""Estimates forked from a pre-imported server (roadbench.bench.running.forkserver) against the
 fresh interpreter per estimate they replace: the same numbers bit for bit, the same
 isolation (module state and monkeypatches die with each estimate, undumpable processes,
 timeouts and interrupts kill only the estimate), and servers that end with their block."""
@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from roadbench.bench.forkserver import serving
-from roadbench.bench.worker import run_isolated
+from roadbench.bench.running.forkserver import serving
+from roadbench.bench.running.worker import run_isolated
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.task import make_task
 

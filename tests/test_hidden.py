@@ -138,7 +138,7 @@ def test_hidden_drives_are_never_cached(key, tmp_path):
 
 # ----------------------------------------------------------------------------- the battery
 def _sandbox_reason() -> str | None:
-    from roadbench.bench.worker import SandboxError, check_sandbox
+    from roadbench.bench.running.worker import SandboxError, check_sandbox
 
     if os.geteuid() != 0:
         return ("hidden runs are sandboxed by running workers as an unprivileged user, which "
@@ -197,8 +197,8 @@ def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkey
     reason = _sandbox_reason()
     if reason:
         pytest.skip(reason)
-    from roadbench.bench.runner import run
-    from roadbench.bench.store import UnverifiedRowsError
+    from roadbench.bench.running.runner import run
+    from roadbench.bench.running.store import UnverifiedRowsError
     from roadbench.scenarios.cache import DriveCache
 
     out = tmp_path / "run"
@@ -226,7 +226,7 @@ def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkey
 def test_no_worker_is_given_the_key_file_path(tmp_path, monkeypatch):
     """A public run made while $ROADBENCH_SECRET_KEY is set (Python API, no ``secret``)
     must not hand the key's path to a plugin, which could copy the key out."""
-    from roadbench.bench.worker import _child_env
+    from roadbench.bench.running.worker import _child_env
 
     monkeypatch.setenv("ROADBENCH_SECRET_KEY", "/some/where/hidden.key")
     monkeypatch.setenv("ROADBENCH_PLUGIN_MODULES", "roadbench_cheats")
@@ -244,7 +244,7 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     numba = pytest.importorskip("numba")
     from numba.core import caching
 
-    from roadbench.bench.worker import _child_env
+    from roadbench.bench.running.worker import _child_env
     from roadbench.estimation import _kernels
 
     src = Path(_kernels.__file__).resolve().parent / "__pycache__"

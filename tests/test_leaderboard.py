@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from roadbench.bench.leaderboard import check, comparisons, load_results, render, summary
-from roadbench.bench.scoring import SCORE_COLUMNS
-from roadbench.bench.store import ResultsStore
+from roadbench.bench.reporting.leaderboard import check, comparisons, load_results, render, summary
+from roadbench.bench.running.scoring import SCORE_COLUMNS
+from roadbench.bench.running.store import ResultsStore
 from roadbench.cli import main
 
 REQUIRED = ["estimator", "version", "scenario", "status", "rmse_m", "nrmse", "param_error_pct",

@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from roadbench.bench.estimator import validate_estimate
-from roadbench.bench.plugins import estimators
-from roadbench.bench.scoring import score
+from roadbench.bench.running.estimator import validate_estimate
+from roadbench.bench.running.plugins import estimators
+from roadbench.bench.running.scoring import score
 from roadbench.estimation.reconstruction import mve_reconstruct
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.task import make_task

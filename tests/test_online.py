@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from roadbench import make_task
-from roadbench.bench.leaderboard import load_results, render, summary
-from roadbench.bench.online import causal_estimate, is_online, run_online
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.store import row_key
+from roadbench.bench.reporting.leaderboard import load_results, render, summary
+from roadbench.bench.running.online import causal_estimate, is_online, run_online
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.store import row_key
 from roadbench.cli import main
 from roadbench.env import RoadProfileEnv, public_task_info
 from roadbench.estimation import Q_DEFAULT, mve_filter
@@ -94,12 +94,12 @@ def test_run_online_rows_resume_and_leaderboard(tmp_path, cache, example_plugin)
     assert "Online track" in md and "mve-causal" in md
     assert summary(df[df["track"] != "online"]).empty
     # the CI check gates the offline track only: an online row is no offline regression
-    from roadbench.bench.leaderboard import check
+    from roadbench.bench.reporting.leaderboard import check
 
     base = df.assign(rmse_m=df["rmse_m"] / 10, track="")
     assert check(df, base).compared == 0 and check(base, base).compared == 2
     # the online score is the offline scorer applied to the causal estimate
-    from roadbench.bench.scoring import score
+    from roadbench.bench.running.scoring import score
 
     task, truth = make_task(SCEN, cache)
     ref = score(task, truth, causal_estimate(_causal_mve(), task, 500))

@@ -131,10 +131,10 @@ def _saved_page(tmp_path):
 
     import numpy as np
 
-    from roadbench.bench.estimator import Estimate
-    from roadbench.bench.leaderboard import load_results, render
-    from roadbench.bench.runner import _save_estimate, estimate_path
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.reporting.leaderboard import load_results, render
+    from roadbench.bench.running.estimator import Estimate
+    from roadbench.bench.running.runner import _save_estimate, estimate_path
+    from roadbench.bench.running.store import ResultsStore
 
     store = ResultsStore(tmp_path)
     x = np.linspace(10.0, 20.0, 1000)

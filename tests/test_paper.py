@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from roadbench.bench.runner import estimate_path
+from roadbench.bench.running.runner import estimate_path
 from roadbench.paper import MVE_COMBINATIONS, PROFILE_FIGURES, reproduce, table4
 from roadbench.scenarios.cache import DriveCache
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from roadbench.bench.plugins import reset_plugins
+from roadbench.bench.running.plugins import reset_plugins
 from roadbench.cli import main
 
 HERE = Path(__file__).parent
@@ -62,7 +62,7 @@ def test_unpackaged_module_in_the_current_directory_is_listed(readme_module,
 def test_unpackaged_module_runs_in_the_workers(readme_module, tmp_path_factory, pythonpath):
     """Old code, PYTHONPATH=.: the worker (in its private temporary directory) could not
     import my_estimator, so every row failed."""
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.store import ResultsStore
 
     extra = {"ROADBENCH_PLUGIN_MODULES": "my_estimator"}
     if pythonpath:

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 import roadbench
-from roadbench.bench import plugins
-from roadbench.bench.plugins import DuplicateEstimatorError, UnknownEstimatorError
+from roadbench.bench.running import plugins
+from roadbench.bench.running.plugins import DuplicateEstimatorError, UnknownEstimatorError
 from roadbench_baselines.naive import MVENominal
 
 PREFIX = "rbtest_"  # every test plugin module's name starts with this
@@ -230,7 +230,12 @@ def test_register_module_adds_a_plugin_without_an_entry_point(site, monkeypatch)
 
 def test_reserved_reference_name_is_refused():
     import roadbench
-    from roadbench.bench.plugins import estimators, load_errors, register_module, reset_plugins
+    from roadbench.bench.running.plugins import (
+        estimators,
+        load_errors,
+        register_module,
+        reset_plugins,
+    )
 
     class Impostor(roadbench.Estimator):
         name, version = "reference", "1"

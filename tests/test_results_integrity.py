@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from roadbench import HalfCar, Scenario
-from roadbench.bench.runner import REFERENCE, run
-from roadbench.bench.store import ResultsStore, row_key
+from roadbench.bench.running.runner import REFERENCE, run
+from roadbench.bench.running.store import ResultsStore, row_key
 from roadbench.cli import main
 from roadbench.scenarios.cache import DriveCache
 
@@ -87,7 +87,7 @@ def test_the_options_are_part_of_the_key_and_shown(plugins, cache, tmp_path):
 def test_the_key_is_a_hash_of_named_fields_that_old_rows_keep():
     """A field added later (None for old rows) leaves every existing key unchanged; the
     vehicle's file name does not enter the key, its parameters do."""
-    from roadbench.bench.store import fingerprint, key_fields
+    from roadbench.bench.running.store import fingerprint, key_fields
 
     nominal = fingerprint(HalfCar.nominal().as_dict())
     old = {"scenario": "A-v15-n10-u8-s0", "estimator": "e", "version": "1",
@@ -107,8 +107,8 @@ def test_committed_stores_load_with_one_row_per_old_key(directory):
     load with exactly one row per old key; but a
     run of today's code does not take them as done: nothing recorded which code computed
     them (only a release number), so they are recomputed once (roadbench._code)."""
-    from roadbench.bench.runner import _base_row
-    from roadbench.bench.store import fingerprint
+    from roadbench.bench.running.runner import _base_row
+    from roadbench.bench.running.store import fingerprint
 
     store = ResultsStore(ROOT / directory)
     lines = [json.loads(x) for x in store.path.read_text().splitlines() if x.strip()]
@@ -153,7 +153,7 @@ def test_an_all_failed_run_prints_its_failures_table(plugins, cli_cache, tmp_pat
                                                     monkeypatch):
     """Old code: KeyError: 'rmse_m' in the summary. (The score's lower anchor, which
     ``roadbench run`` adds when it is installed, is taken away so that every row fails.)"""
-    monkeypatch.setattr("roadbench.bench.anchors.LOWER", "no-such-anchor")
+    monkeypatch.setattr("roadbench.bench.running.anchors.LOWER", "no-such-anchor")
     code = main(["run", "--scenario", SID, "--estimator", "t-raises", "--no-reference",
                  "--out", str(tmp_path)])
     out = capsys.readouterr().out
@@ -345,7 +345,7 @@ def test_committed_rows_reproduce(board, scenario, optimiser, tmp_path):
     import reproducibility as rep
 
     from roadbench._environment import parse
-    from roadbench.bench.plugins import get_estimator
+    from roadbench.bench.running.plugins import get_estimator
 
     committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
     names = ["mve-nominal", "ekf-augmented"] + ([optimiser] if optimiser else [])

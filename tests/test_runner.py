@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from roadbench import Scenario
-from roadbench.bench.runner import REFERENCE, run
-from roadbench.bench.store import CorruptResultsError, ResultsStore
+from roadbench.bench.running.runner import REFERENCE, run
+from roadbench.bench.running.store import CorruptResultsError, ResultsStore
 from roadbench.scenarios.cache import DriveCache
 
 HERE = Path(__file__).parent
@@ -48,8 +48,8 @@ def test_rows_scores_and_reference(plugins, cache, tmp_path):
 def test_saved_estimates_rescore_to_the_rows(plugins, cache, tmp_path):
     """A saved estimate, scored again in this process, gives its row's numbers (a second
     path to the same scores); failures and the reference (truth-derived) are not kept."""
-    from roadbench.bench.runner import estimate_path, load_saved_estimate
-    from roadbench.bench.scoring import score
+    from roadbench.bench.running.runner import estimate_path, load_saved_estimate
+    from roadbench.bench.running.scoring import score
     from roadbench.scenarios.task import make_task
 
     s = run(["mve-nominal", "t-raises"], TINY, tmp_path, jobs=2, cache=cache,

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from roadbench import Estimate, Scenario, make_task
-from roadbench.bench.estimator import InvalidEstimate, validate_estimate
-from roadbench.bench.scoring import combined_profile, score
+from roadbench.bench.running.estimator import InvalidEstimate, validate_estimate
+from roadbench.bench.running.scoring import combined_profile, score
 from roadbench.scenarios.cache import DriveCache
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from roadbench import make_task, simulate
-from roadbench.bench.oracle import oracle_estimate
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.scoring import score
+from roadbench.bench.running.oracle import oracle_estimate
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.scoring import score
 from roadbench.estimation.spectral import (
     expected_periodogram,
     one_road_response,

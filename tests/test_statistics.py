@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from roadbench.bench.profiles import error_ratios, pareto_front, performance_profile
-from roadbench.bench.statistics import (
+from roadbench.bench.reporting.profiles import error_ratios, pareto_front, performance_profile
+from roadbench.bench.reporting.statistics import (
     bootstrap_indices,
     bootstrap_interval,
     condition_of,
@@ -117,7 +117,7 @@ def test_holm_step_down():
 
 
 def test_shared_ranks_group_the_indistinguishable():
-    from roadbench.bench.statistics import PairedTest
+    from roadbench.bench.reporting.statistics import PairedTest
 
     def t(a, b, p):
         return PairedTest(a, b, 10, 0, 0, 0, 1.0, p, p_holm=p)

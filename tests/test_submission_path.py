@@ -197,7 +197,7 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     # 5. a board: the built-in's hidden run of the season's first 16 scenarios (enough
     # for the board to publish its aggregates: season.MIN_CELL) with a test key; the
     # per-row results stay in the private store, the board holds aggregates only
-    from roadbench.bench.season import MIN_CELL
+    from roadbench.bench.reporting.season import MIN_CELL
     from roadbench.scenarios.suites import suite_ids
 
     ids = suite_ids("standard")[:MIN_CELL]
@@ -234,7 +234,7 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     assert env_["submission_packages"] == [f"roadbench-my-smoother=={manifest['version']}"]
     assert not any("my-smoother" in p or "my_smoother" in p for p in env_["packages"])
     assert f"roadbench=={roadbench.__version__}" in env_["packages"]
-    from roadbench.bench.leaderboard import load_results
+    from roadbench.bench.reporting.leaderboard import load_results
     from roadbench.scenarios.secret import SecretKey
 
     rows = load_results(store, secret=SecretKey.load(key))  # the store verifies

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from roadbench.bench.statistics import can_separate, pairwise, smallest_p
-from roadbench.bench.store import ResultsStore
-from roadbench.bench.terminal import interval_text
+from roadbench.bench.reporting.statistics import can_separate, pairwise, smallest_p
+from roadbench.bench.reporting.terminal import interval_text
+from roadbench.bench.running.store import ResultsStore
 from roadbench.cli import main
 from roadbench.scenarios.suites import suite_ids
 

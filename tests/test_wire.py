@@ -1,4 +1,4 @@
-"""What crosses a hidden run's boundary (roadbench.bench.wire), parsed on the trusted side:
+"""What crosses a hidden run's boundary (roadbench.bench.running.wire), parsed on the trusted side:
 a task survives the trip field for field, and an answer is refused unless it is exactly
 the float arrays and parameters the task implies (no pickle, no object arrays, no lying
 header). The kernel cache a sandbox server loads is checked against its manifest."""
@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from roadbench.bench import cell, wire
+from roadbench.bench.running import cell, wire
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.task import make_task
 

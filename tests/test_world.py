@@ -251,7 +251,7 @@ def test_bad_world2_ids_are_one_line_exit_2(sid, message, tmp_path):
 
 
 def test_results_store_of_another_world_is_refused(tmp_path):
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.store import ResultsStore
 
     ResultsStore(tmp_path).append({"estimator": "mve-nominal", "version": "1",
                                    "scenario": "A-v15-n10-u8-s0", "status": "ok"})
@@ -318,9 +318,9 @@ def test_smoother_covariance_matches_its_monte_carlo_error_and_beats_the_filter(
 
 
 def test_oracle_beats_the_reference_on_a_paper_scenario():
-    from roadbench.bench.oracle import oracle_estimate
-    from roadbench.bench.runner import reference_estimate
-    from roadbench.bench.scoring import score
+    from roadbench.bench.running.oracle import oracle_estimate
+    from roadbench.bench.running.runner import reference_estimate
+    from roadbench.bench.running.scoring import score
     from roadbench.scenarios.task import make_task
 
     task, truth = make_task("A-v15-n10-u8-s0")
@@ -330,7 +330,7 @@ def test_oracle_beats_the_reference_on_a_paper_scenario():
 
 
 def test_suite_rows_of_world2_carry_the_world(tmp_path):
-    from roadbench.bench.runner import _base_row
+    from roadbench.bench.running.runner import _base_row
 
     row = _base_row(Scenario.parse("w2-A-v25-n5-u8-car-mems-s0"), "x", "1", {}, "sha")
     assert row["world"] == 2 and row["sensor"] == "mems"
@@ -339,7 +339,7 @@ def test_suite_rows_of_world2_carry_the_world(tmp_path):
 
 
 def test_check_refuses_a_baseline_of_another_world(tmp_path):
-    from roadbench.bench.store import ResultsStore
+    from roadbench.bench.running.store import ResultsStore
 
     run_dir = tmp_path / "run"
     ResultsStore(run_dir).append({"estimator": "mve-nominal", "version": "1", "world": 2,

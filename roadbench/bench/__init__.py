@@ -6,13 +6,13 @@ Names are imported on first use (``roadbench._lazy``)."""
 from roadbench._lazy import by_module, lazy_exports
 
 _EXPORTS = by_module({
-    ".estimator": ("Estimator", "Estimate", "InvalidEstimate", "validate_estimate"),
-    ".hookspecs": ("hookimpl", "hookspec"),
-    ".plugins": ("estimators", "get_estimator"),
-    ".runner": ("run", "RunSummary", "load_saved_estimate"),
-    ".store": ("ResultsStore",),
-    ".scoring": ("score",),
-    ".leaderboard": ("load_results", "render", "check", "publish"),
+    ".running.estimator": ("Estimator", "Estimate", "InvalidEstimate", "validate_estimate"),
+    ".running.hookspecs": ("hookimpl", "hookspec"),
+    ".running.plugins": ("estimators", "get_estimator"),
+    ".running.runner": ("run", "RunSummary", "load_saved_estimate"),
+    ".running.store": ("ResultsStore",),
+    ".running.scoring": ("score",),
+    ".reporting.leaderboard": ("load_results", "render", "check", "publish"),
 })
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

@@ -1,32 +1,10 @@
-"""The plugin hooks. A plugin module implements one or both with ``@roadbench.hookimpl``.
+"""The plugin author's import path of :mod:`roadbench.bench.running.hookspecs`: the same
+objects."""
 
-.. code-block:: python
-
-    import roadbench
-
-    @roadbench.hookimpl
-    def register_estimators(register):
-        register(MyEstimator)
-"""
-
-from __future__ import annotations
-
-from collections.abc import Callable
-
-import pluggy
-
-__all__ = ["hookspec", "hookimpl", "register_estimators", "register_suites"]
-
-hookspec = pluggy.HookspecMarker("roadbench")
-hookimpl = pluggy.HookimplMarker("roadbench")
-
-
-@hookspec
-def register_estimators(register: Callable[[type], None]) -> None:
-    """Call ``register(cls)`` for each :class:`roadbench.Estimator` subclass provided."""
-
-
-@hookspec
-def register_suites(register: Callable[[str, Callable[[], list[str]], str], None]) -> None:
-    """Call ``register(name, ids, description)`` for each scenario suite provided, where
-    ``ids()`` returns the suite's scenario ids."""
+from roadbench.bench.running.hookspecs import __all__ as __all__  # noqa: F401
+from roadbench.bench.running.hookspecs import (  # noqa: F401
+    hookimpl,
+    hookspec,
+    register_estimators,
+    register_suites,
+)

@@ -51,8 +51,8 @@ def reproduce(out_dir: str | Path = "leaderboard/paper", jobs: int | None = None
     and the figures as PNGs. ``fast``: seed 0 only and 10 noise samples for Table 4.
     ``budget`` overrides the estimators' evaluation budget (for quick checks).
     Returns the page's path."""
-    from roadbench.bench.leaderboard import load_results
-    from roadbench.bench.runner import run
+    from roadbench.bench.reporting.leaderboard import load_results
+    from roadbench.bench.running.runner import run
     from roadbench.scenarios.suites import suite_ids
 
     out = Path(out_dir)

@@ -125,8 +125,8 @@ def profile_panels(df_dir: Path, figure: str, cache: DriveCache | None,
                    options: dict) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
     """The panels of one profile figure: each estimate from the run's saved estimates
     (``roadbench run --save-estimates``), or estimated again if it was not kept."""
-    from roadbench.bench.plugins import get_estimator
-    from roadbench.bench.runner import load_saved_estimate
+    from roadbench.bench.running.plugins import get_estimator
+    from roadbench.bench.running.runner import load_saved_estimate
 
     panels = []
     for title, sid, est in PROFILE_FIGURES[figure]:

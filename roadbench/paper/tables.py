@@ -162,11 +162,11 @@ TABLE5_COLUMNS: list[dict[str, float]] = [
 def _table5_case(unknowns: tuple[str, ...], seed: int, estimator: str, options: dict,
                  cache: DriveCache | None) -> dict:
     """One Table 5 column on one seed: the estimator on ``A-v15-n0`` with ``unknowns``,
-    run in an isolated worker (:func:`roadbench.bench.worker.run_isolated`, one BLAS thread)
+    run in an isolated worker (:func:`roadbench.bench.running.worker.run_isolated`, one BLAS thread)
     and scored here."""
-    from roadbench.bench.estimator import validate_estimate
-    from roadbench.bench.scoring import score
-    from roadbench.bench.worker import run_isolated
+    from roadbench.bench.running.estimator import validate_estimate
+    from roadbench.bench.running.scoring import score
+    from roadbench.bench.running.worker import run_isolated
 
     scenario = Scenario("A", 15.0, 0.0, len(unknowns), seed, unknowns=tuple(unknowns))
     task, truth = make_task(scenario, cache)
@@ -201,7 +201,7 @@ def table5_columns(seeds: set[int], path: Path, jobs: int | None = None,
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(cases), desc="Table 5 sets 2-5", unit="task")
-    from roadbench.bench.forkserver import serving
+    from roadbench.bench.running.forkserver import serving
 
     with serving(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:  # one worker each
         futures = [pool.submit(_table5_case, u, sd, "mve-cuckoo-j1", options, cache)

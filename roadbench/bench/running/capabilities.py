@@ -32,7 +32,7 @@ NOT_APPLICABLE = "not applicable"
 
 @dataclass(frozen=True)
 class Requirements:
-    """What an estimator needs of a scenario (:class:`~roadbench.bench.estimator.Estimator`
+    """What an estimator needs of a scenario (:class:`~roadbench.bench.running.estimator.Estimator`
     ``requires``): ``channels`` it reads (each must be measured), the sensor-grade names
     it handles (``sensors``, e.g. ``("ideal", "lab")``; a rate suffix such as ``mems250``
     counts as its grade; empty: any) and the unknown-set sizes it handles (``unknowns``,
@@ -87,7 +87,7 @@ def requirements_of(cls: type) -> Requirements:
         return Requirements()
     if not isinstance(req, Requirements):
         raise TypeError(f"{getattr(cls, 'name', cls)}: requires must be a "
-                        f"roadbench.bench.capabilities.Requirements, got {type(req).__name__}")
+                        f"roadbench.Requirements, got {type(req).__name__}")
     return req
 
 
@@ -118,7 +118,7 @@ def skip_not_applicable(
     ``not applicable`` row in ``store`` (from ``base_row(scenario, name, version)``; not
     rewritten when the latest row of its key already is one) and, with ``report``, one
     line per estimator on stderr."""
-    from roadbench.bench.store import row_key
+    from roadbench.bench.running.store import row_key
 
     latest = store.latest()
     skip: set[tuple[Any, str]] = set()

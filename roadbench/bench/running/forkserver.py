@@ -1,7 +1,7 @@
 """A pre-imported worker server that forks one child process per estimate.
 
 Each estimate still runs in a process of its own, sent only the public task
-(:mod:`roadbench.bench.worker`), but that process is forked from a server which has
+(:mod:`roadbench.bench.running.worker`), but that process is forked from a server which has
 already imported numpy, scipy, pandas and the plugins and loaded roadbench's compiled
 kernels, instead of being a fresh interpreter that imports them again: that start-up
 cost about 1.2 CPU-s per estimate here (measured), more than most estimates themselves.
@@ -93,7 +93,7 @@ class ForkServer:
         log = open(home / "server.log", "wb")  # noqa: SIM115 - the server's own output
         try:
             self.proc = subprocess.Popen(
-                [*prefix, sys.executable, "-m", "roadbench.bench.forkserver",
+                [*prefix, sys.executable, "-m", "roadbench.bench.running.forkserver",
                  *(["--sandbox"] if sandbox else [])],
                 cwd=home, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 stderr=log, start_new_session=True,
@@ -101,7 +101,7 @@ class ForkServer:
         finally:
             log.close()
         if self._readline(_START_TIMEOUT_S) != "ready":
-            from roadbench.bench.worker import _tail
+            from roadbench.bench.running.child import _tail
 
             tail = _tail(home / "server.log") or "no output"
             self.close(kill=True)
@@ -216,7 +216,7 @@ _sessions: list[_Session] = []
 
 @contextlib.contextmanager
 def serving() -> Iterator[None]:
-    """Within this block, estimates run by :func:`roadbench.bench.worker.run_isolated`
+    """Within this block, estimates run by :func:`roadbench.bench.running.worker.run_isolated`
     in any thread of this process are forked from per-thread servers (module
     docstring); the servers end with the block."""
     session = _Session()
@@ -247,13 +247,13 @@ def _preload(sandbox: bool) -> None:
     import scipy.optimize  # noqa: F401
     import scipy.signal  # noqa: F401
 
-    import roadbench.bench.online  # noqa: F401
+    import roadbench.bench.running.causal  # noqa: F401
     import roadbench.estimation.engine  # noqa: F401
     import roadbench.estimation.objectives  # noqa: F401
     import roadbench.estimation.optimize  # noqa: F401
     import roadbench.estimation.reconstruction  # noqa: F401
     import roadbench.scenarios.task  # noqa: F401
-    from roadbench.bench.plugins import estimators
+    from roadbench.bench.running.plugins import estimators
     from roadbench.estimation import _kernels
 
     if not sandbox:
@@ -277,7 +277,7 @@ def _run_child(task_dir: Path, proto: tuple[int, int]) -> None:
         os.dup2(log, 2)
         os.close(null)
         os.close(log)
-        from roadbench.bench.worker import _child
+        from roadbench.bench.running.child import _child
 
         _child(task_dir)
         code = 0

@@ -9,18 +9,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import (
-    LOWER,
-    ORACLE,
-    UPPER,
-    anchor_problems,
-    upper_anchor,
-)
-from roadbench.bench.axes import axes_of, axis_breakdown
-from roadbench.bench.capabilities import NOT_APPLICABLE, split_not_applicable
-from roadbench.bench.evaluations import hidden_notes, redact, split
-from roadbench.bench.scoring import SCORE_COLUMNS
-from roadbench.bench.statistics import (
+from roadbench.bench.reporting.axes import axes_of, axis_breakdown
+from roadbench.bench.reporting.evaluations import hidden_notes, redact, split
+from roadbench.bench.reporting.statistics import (
     ALPHA,
     MARGIN,
     N_BOOT,
@@ -35,7 +26,16 @@ from roadbench.bench.statistics import (
     shared_ranks,
     smallest_p,
 )
-from roadbench.bench.store import RESULTS_FILE, ResultsStore
+from roadbench.bench.running.anchors import (
+    LOWER,
+    ORACLE,
+    UPPER,
+    anchor_problems,
+    upper_anchor,
+)
+from roadbench.bench.running.capabilities import NOT_APPLICABLE, split_not_applicable
+from roadbench.bench.running.scoring import SCORE_COLUMNS
+from roadbench.bench.running.store import RESULTS_FILE, ResultsStore
 
 __all__ = [
     "load_results",
@@ -68,7 +68,7 @@ def load_results(path: str | Path, secret=None) -> pd.DataFrame:
     """Result rows of a run directory (its results.jsonl) or a CSV written by
     ``roadbench leaderboard --format csv``; one row per key, DESIGN.md columns first.
     Hidden rows of a run directory are read only if they verify under ``secret``
-    (:class:`~roadbench.bench.store.UnverifiedRowsError` otherwise)."""
+    (:class:`~roadbench.bench.running.store.UnverifiedRowsError` otherwise)."""
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{path}: no such run directory or results file")
@@ -146,7 +146,7 @@ def _boot_score(idx: np.ndarray, est: np.ndarray, naive: np.ndarray, ref: np.nda
 def comparisons(df: pd.DataFrame, margin: float = MARGIN) -> list[PairedTest]:
     """Paired Wilcoxon tests of nRMSE between every two estimators of ``df`` over the
     scenarios both ran (failures count as worse than any success; ties within ``margin``),
-    Holm-corrected over all pairs (:func:`roadbench.bench.statistics.pairwise`)."""
+    Holm-corrected over all pairs (:func:`roadbench.bench.reporting.statistics.pairwise`)."""
     errors, present = error_matrix(df, "nrmse")
     return pairwise(errors, present, margin)
 
@@ -163,7 +163,7 @@ def summary(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED,
     subset cannot rank above one run on the whole suite. The rank is shared: walking down
     the positions, an estimator takes the rank of the group leader above it unless their
     paired test (``tests``, default :func:`comparisons`) is significant
-    (:func:`roadbench.bench.statistics.shared_ranks`); ``p_above`` is the Holm-adjusted
+    (:func:`roadbench.bench.reporting.statistics.shared_ranks`); ``p_above`` is the Holm-adjusted
     p-value against the competitor just above. Each headline figure ``F`` (median nRMSE,
     RMSE (m), parameter error (%), IRI error (%), score) has a 95 % bootstrap interval
     ``F_lo``, ``F_hi`` over scenarios and over seeds within a condition (``n_boot``
@@ -301,7 +301,7 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
 
 
 def _no_ranks_note(tests: list[PairedTest]) -> str:
-    """Why a board shows no ranks (:func:`~roadbench.bench.statistics.can_separate`)."""
+    """Why a board shows no ranks (:func:`~roadbench.bench.reporting.statistics.can_separate`)."""
     n = max(t.n for t in tests)
     m = sum(bool(np.isfinite(t.p)) for t in tests)
     p = smallest_p(n)
@@ -314,7 +314,7 @@ def _no_ranks_note(tests: list[PairedTest]) -> str:
 def _with_board_columns(b: Board) -> pd.DataFrame:
     """The rows with ``ROW_EXTRA_COLUMNS`` and the estimator's ``BOARD_COLUMNS`` appended
     (every original column kept, in order)."""
-    from roadbench.bench.profiles import error_ratios
+    from roadbench.bench.reporting.profiles import error_ratios
 
     df = b.df.copy()
     df["condition"] = df["scenario"].map(condition_of)
@@ -333,7 +333,7 @@ def _with_board_columns(b: Board) -> pd.DataFrame:
 
 
 def _figures(b: Board) -> list:
-    from roadbench.bench.figures import figures
+    from roadbench.bench.reporting.figures import figures
 
     if b.df.empty:
         return []
@@ -355,7 +355,7 @@ def _descriptions(names: list[str]) -> dict[str, str]:
                    "vehicle, pavement, the road class's spectrum as the prior, the true "
                    "noise statistics): what a perfect estimator could know"}
     try:
-        from roadbench.bench.plugins import estimators
+        from roadbench.bench.running.plugins import estimators
 
         reg = estimators()
     except Exception:  # noqa: BLE001 - a broken plugin must not take the page down
@@ -377,7 +377,7 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         raise ValueError(f"unknown format {fmt!r}; expected md, csv, html or text")
     if fmt == "text":
         return render_text(df)
-    from roadbench.bench.online import render_online_track, split_tracks
+    from roadbench.bench.running.online import render_online_track, split_tracks
 
     online_section = ""
     if fmt != "csv":  # the online track has its own section; the CSV keeps every row
@@ -385,8 +385,8 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         online_section = render_online_track(full, "md")
         online_section = ("\n" + online_section) if online_section else ""
     public, hidden = split(df)
-    if len(hidden):  # a hidden run: aggregates only (roadbench.bench.season)
-        from roadbench.bench.season import season_csv, season_html, season_md
+    if len(hidden):  # a hidden run: aggregates only (roadbench.bench.reporting.season)
+        from roadbench.bench.reporting.season import season_csv, season_html, season_md
 
         b = board(redact(hidden))
         notes = hidden_notes(hidden, public) + b.notes
@@ -399,11 +399,11 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         na = df[df["status"] == NOT_APPLICABLE] if "status" in df else df.iloc[:0]
         return pd.concat([_with_board_columns(b), na], ignore_index=True).to_csv(index=False)
     if fmt == "md":
-        from roadbench.bench.markdown import leaderboard_md
+        from roadbench.bench.reporting.markdown import leaderboard_md
 
         tables = {by: breakdown(b.df, by) for by in axes_of(b.df)}
         return leaderboard_md(b, tables, NAIVE, upper_anchor(b.df)) + online_section
-    from roadbench.bench.page import html_page, saved_estimates
+    from roadbench.bench.reporting.page import html_page, saved_estimates
 
     tables = {by: axis_breakdown(b.df, by) for by in axes_of(b.df)}
     names = b.summary["estimator"].tolist() if len(b.summary) else []
@@ -418,12 +418,12 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
 
 def render_text(df: pd.DataFrame, wide: bool = False) -> str:
     """The board of the rows ``df`` for a terminal
-    (:func:`roadbench.bench.terminal.leaderboard_text`: at most 120 columns unless
+    (:func:`roadbench.bench.reporting.terminal.leaderboard_text`: at most 120 columns unless
     ``wide``), then the online track's section when ``df`` has one; the rows
     of a hidden run get their Markdown board (``render(df, "md")``)."""
-    from roadbench.bench.markdown import environments
-    from roadbench.bench.online import online_summary, split_tracks
-    from roadbench.bench.terminal import leaderboard_text, online_text
+    from roadbench.bench.reporting.markdown import environments
+    from roadbench.bench.reporting.terminal import leaderboard_text, online_text
+    from roadbench.bench.running.online import online_summary, split_tracks
 
     offline, online = split_tracks(df)
     if len(split(offline)[1]):
@@ -442,7 +442,7 @@ def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None 
     ``directory`` (the page links ``paper/README.md`` when ``directory`` or its parent has
     one). With
     rows of a hidden run in ``df`` the page and summary are the hidden run's (redacted,
-    ``roadbench.bench.evaluations``), the public rows' figures beside them; ``hidden.csv``
+    ``roadbench.bench.reporting.evaluations``), the public rows' figures beside them; ``hidden.csv``
     holds the redacted hidden rows and ``baseline.csv`` the public ones (what CI checks a
     public run against). Returns the paths written."""
     directory = Path(directory)
@@ -512,7 +512,7 @@ def check(current: pd.DataFrame, baseline: pd.DataFrame, tolerance: float = 0.10
     baseline × (1 + ``tolerance``); ``param_error_pct`` above baseline by more than
     ``max(param_tolerance_pp, tolerance × baseline)`` points. Timing is reported only.
     Estimators of ``current`` with no row at all in ``baseline`` are listed in ``new``."""
-    from roadbench.bench.online import split_tracks
+    from roadbench.bench.running.online import split_tracks
 
     current, baseline = split_tracks(current)[0], split_tracks(baseline)[0]  # offline only
     key = ["estimator", "scenario", "key_fingerprint"]  # hidden rows only meet hidden rows

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import UPPER_DESCRIPTIONS, UPPER_NAMES
-from roadbench.bench.axes import AXES
-from roadbench.bench.figures import Figure
-from roadbench.bench.statistics import ALPHA, MARGIN, PairedTest
-from roadbench.bench.terminal import interval_text
+from roadbench.bench.reporting.axes import AXES
+from roadbench.bench.reporting.figures import Figure
+from roadbench.bench.reporting.statistics import ALPHA, MARGIN, PairedTest
+from roadbench.bench.reporting.terminal import interval_text
+from roadbench.bench.running.anchors import UPPER_DESCRIPTIONS, UPPER_NAMES
 
 __all__ = ["html_page", "downsample_estimate", "saved_estimates", "DEFINITIONS", "ROW_COLUMNS"]
 
@@ -116,7 +116,7 @@ def _cell(v: object, lo: object = None, hi: object = None, cls: str = "",
           least: int = 2) -> str:
     """A numeric cell sorted by its value, with an optional interval below it: value and
     interval at the precision the interval's width supports (as on the terminal,
-    :func:`~roadbench.bench.terminal.interval_text`)."""
+    :func:`~roadbench.bench.reporting.terminal.interval_text`)."""
     f = _num(v)
     data = f' data-v="{f!r}"' if math.isfinite(f) else ' data-v=""'
     text = _f(v)
@@ -336,9 +336,9 @@ def html_page(df: pd.DataFrame, summ: pd.DataFrame, tests: Sequence[PairedTest],
               estimates: Mapping[str, dict] | None = None, paper: str | None = None,
               n_boot: int = 0, seed: int = 0) -> str:
     """The whole page as a string: ``df`` the result rows, ``summ`` their
-    :func:`~roadbench.bench.leaderboard.summary`, ``tests`` the paired comparisons,
+    :func:`~roadbench.bench.reporting.leaderboard.summary`, ``tests`` the paired comparisons,
     ``figs`` the figures, ``breakdowns`` axis → its
-    :func:`~roadbench.bench.axes.axis_breakdown`, ``notes`` sentences (why a score is
+    :func:`~roadbench.bench.reporting.axes.axis_breakdown`, ``notes`` sentences (why a score is
     blank, a bad input: collapsed under the summary, but why there are no ranks shown
     there), ``anchors`` (lower, upper) names,
     ``descriptions`` estimator → text, ``estimates`` "estimator|scenario" → downsampled
@@ -438,7 +438,7 @@ def saved_estimates(run_dir: str | Path, df: pd.DataFrame, limit: int = 300) -> 
     base = Path(run_dir) / "estimates"
     if not base.is_dir() or not len(df):
         return {}
-    from roadbench.bench.runner import load_saved_estimate
+    from roadbench.bench.running.runner import load_saved_estimate
 
     out: dict[str, dict] = {}
     for r in df[df["status"] == "ok"].itertuples():

@@ -1,9 +1,9 @@
 """The estimate server that runs *inside* a hidden run's sandbox (``python -m
-roadbench.bench.cell``, started by :mod:`roadbench.bench.sandbox` under bubblewrap).
+roadbench.bench.running.cell``, started by :mod:`roadbench.bench.running.sandbox` under bubblewrap).
 
 It imports numpy, scipy and roadbench and loads roadbench's compiled kernels once, from
 a read-only copy whose SHA-256 it checks first (``ROADBENCH_KERNEL_MANIFEST``), then for
-each request (a frame on stdin, :mod:`roadbench.bench.wire`) forks a *cell*:
+each request (a frame on stdin, :mod:`roadbench.bench.running.wire`) forks a *cell*:
 
 - the cell's first process unshares a new user, mount, pid, IPC, network and UTS
   namespace and forks the estimate, pid 1 of that pid namespace, so every process the
@@ -18,7 +18,7 @@ each request (a frame on stdin, :mod:`roadbench.bench.wire`) forks a *cell*:
   forwards it in one frame; the server then reports the exit code.
 
 Nothing a plugin writes reaches the trusted side except that one capped frame, which the
-trusted side parses without pickle (:func:`roadbench.bench.wire.decode_answer`).
+trusted side parses without pickle (:func:`roadbench.bench.running.wire.decode_answer`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import signal
 import sys
 from pathlib import Path
 
-from roadbench.bench import wire
+from roadbench.bench.running import wire
 
 CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC = 0x00020000, 0x04000000, 0x08000000
 CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x10000000, 0x20000000, 0x40000000
@@ -46,7 +46,7 @@ _OPEN_TREE_CLONE, _OPEN_TREE_CLOEXEC, _MOVE_MOUNT_F_EMPTY_PATH = 1, 0o2000000, 4
 #: Fixed categories a cell may report for a failed estimate (never free text).
 CATEGORIES = ("exception", "memory", "exit", "setup")
 _REQUEST_CAP = 1 << 31
-_DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.sandbox.DEBUG
+_DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.running.sandbox.DEBUG
 #: The view's read-only directories under ``/tmp`` (JSON list), bound again over the
 #: cell's own ``/tmp`` (a plugin or an environment that lives under ``/tmp``).
 VIEW_ENV = "ROADBENCH_SANDBOX_VIEW"
@@ -112,9 +112,9 @@ def _preload() -> None:
     import scipy.optimize  # noqa: F401
     import scipy.signal  # noqa: F401
 
-    import roadbench.bench.estimator  # noqa: F401
-    import roadbench.bench.online  # noqa: F401
-    import roadbench.bench.plugins  # noqa: F401  (the module, not the plugins)
+    import roadbench.bench.running.causal  # noqa: F401
+    import roadbench.bench.running.estimator  # noqa: F401
+    import roadbench.bench.running.plugins  # noqa: F401  (the module, not the plugins)
     import roadbench.estimation.engine  # noqa: F401
     import roadbench.estimation.objectives  # noqa: F401
     import roadbench.estimation.optimize  # noqa: F401
@@ -159,15 +159,15 @@ def _confine(limits: dict) -> None:
 
 def _estimate(request: dict, arrays: dict) -> bytes:
     """Run the request's estimator on its task: the answer payload (or a category)."""
-    from roadbench.bench.estimator import Estimate
+    from roadbench.bench.running.estimator import Estimate
 
     kind, name = request["source"]  # this plugin alone: no other plugin's code runs here
     os.environ["ROADBENCH_PLUGINS"] = name if kind == "entry_point" else "none"
     os.environ["ROADBENCH_PLUGIN_MODULES"] = name if kind == "module" else ""
-    from roadbench.bench.plugins import estimators, get_estimator, load_errors
+    from roadbench.bench.running.plugins import estimators, get_estimator, load_errors
 
     if request["op"] == "discover":
-        from roadbench.bench.capabilities import requirements_of
+        from roadbench.bench.running.capabilities import requirements_of
 
         def needs(cls: type) -> dict | None:
             try:
@@ -185,7 +185,7 @@ def _estimate(request: dict, arrays: dict) -> bytes:
     task = request["task"]  # decoded by the server before the fork
     est = get_estimator(request["estimator"]).cls(**request.get("options", {}))
     if request.get("online_chunk"):
-        from roadbench.bench.online import causal_estimate
+        from roadbench.bench.running.causal import causal_estimate
 
         out = causal_estimate(est, task, int(request["online_chunk"]))
     else:
@@ -270,7 +270,7 @@ def _run_cell(request: dict, arrays: dict, proto_out: int, ctl_w: int, cap: int)
 
 
 def _serve() -> None:
-    from roadbench.bench.forkserver import make_undumpable
+    from roadbench.bench.running.forkserver import make_undumpable
 
     proto_in, proto_out = os.dup(0), os.dup(1)
     null = os.open(os.devnull, os.O_RDWR)

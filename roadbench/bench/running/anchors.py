@@ -45,7 +45,7 @@ def upper_anchor(df: pd.DataFrame) -> str:
 def with_anchors(estimators: Sequence[str]) -> list[str]:
     """``estimators`` plus the lower anchor when it is registered and not already there
     (the upper anchor is the runner's own row). Returns a new list."""
-    from roadbench.bench.plugins import UnknownEstimatorError, get_estimator
+    from roadbench.bench.running.plugins import UnknownEstimatorError, get_estimator
 
     names = list(estimators)
     if LOWER not in names:

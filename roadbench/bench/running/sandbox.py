@@ -2,7 +2,7 @@
 
 The trusted process (the runner, which holds the key and every ``Truth``) never imports
 a plugin and never touches a path a sandboxed process can write. It starts, per thread,
-one server under ``bwrap`` (:mod:`roadbench.bench.cell`): new user, pid, network, IPC,
+one server under ``bwrap`` (:mod:`roadbench.bench.running.cell`): new user, pid, network, IPC,
 UTS and cgroup namespaces, ``--die-with-parent``, a read-only view of only the system
 directories, the Python installation, the import roots of roadbench and of the plugins
 and a verified read-only copy of roadbench's compiled kernels; a private size-capped
@@ -11,11 +11,11 @@ as root (so an interpreter under ``/root`` can be shown) and the server inside i
 runs, through ``setpriv``, as the unprivileged ``ROADBENCH_WORKER_USER`` (default
 ``nobody``) with no capability left, so the sandbox is not the owner of root's files
 either; otherwise bwrap makes a user namespace of its own. Each estimate is a further
-cell inside it, in new namespaces of its own (:mod:`roadbench.bench.cell`).
+cell inside it, in new namespaces of its own (:mod:`roadbench.bench.running.cell`).
 
 The task goes in over the server's stdin and the answer comes back over its stdout, both
 pipes this process owns, as length-prefixed frames it reads with a cap computed from
-the task and parses without pickle (:mod:`roadbench.bench.wire`). Wall time is this
+the task and parses without pickle (:mod:`roadbench.bench.running.wire`). Wall time is this
 process's clock; CPU time is the kernel's account of the server's reaped children
 (``/proc/<server>/stat`` ``cutime + cstime``, which holds the estimate and everything it
 started), never a number the estimate reports. A failed row's error is one of the fixed
@@ -45,11 +45,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from roadbench.bench import wire
-from roadbench.bench.estimator import Estimate
+from roadbench.bench.running import wire
+from roadbench.bench.running.estimator import Estimate
 
 if TYPE_CHECKING:
-    from roadbench.bench.worker import WorkerResult
+    from roadbench.bench.running.worker import WorkerResult
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
@@ -86,9 +86,9 @@ _VERSION = re.compile(r"^[A-Za-z0-9._+-]{1,32}$")
 
 
 def require_bwrap() -> str:
-    """The path of ``bwrap``; :class:`~roadbench.bench.worker.SandboxError` with the
+    """The path of ``bwrap``; :class:`~roadbench.bench.running.worker.SandboxError` with the
     install hint when it is not on ``PATH``."""
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.worker import SandboxError
 
     path = shutil.which("bwrap")
     if path is None:
@@ -154,9 +154,9 @@ def view() -> list[str]:
 
 
 def check_outside_view(paths: dict[str, Path | str | None]) -> None:
-    """:class:`~roadbench.bench.worker.SandboxError` if any of ``paths`` (what: path; the
+    """:class:`~roadbench.bench.running.worker.SandboxError` if any of ``paths`` (what: path; the
     key file, the run directory) lies inside the sandbox's view."""
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.worker import SandboxError
 
     shown = [Path(p) for p in [*view(), "/usr"]]
     for what, p in paths.items():
@@ -200,7 +200,7 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
     """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
     but the plugin selection, no key, no host paths but the import path and the view's
     directories under ``/tmp`` (``binds``), which each cell binds again over its own
-    ``/tmp`` (:data:`roadbench.bench.cell.VIEW_ENV`)."""
+    ``/tmp`` (:data:`roadbench.bench.running.cell.VIEW_ENV`)."""
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -223,7 +223,7 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
 
 
 def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
-    from roadbench.bench.worker import sandbox_user
+    from roadbench.bench.running.worker import sandbox_user
 
     user = sandbox_user()  # root: bwrap builds the view as root, then drops (below)
     spaces = ["--unshare-user"] if user is None else []
@@ -255,13 +255,13 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
     if user is not None:  # the server as the unprivileged user, no capability at all
         cmd += [_setpriv(), f"--reuid={user[0]}", f"--regid={user[1]}", "--clear-groups",
                 "--no-new-privs", "--inh-caps=-all", "--bounding-set=-all", "--"]
-    cmd += [str(exe), "-m", "roadbench.bench.cell"]
+    cmd += [str(exe), "-m", "roadbench.bench.running.cell"]
     return cmd
 
 
 def _setpriv() -> str:
     """util-linux's ``setpriv`` as the sandbox sees it (``/usr`` is in its view)."""
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.worker import SandboxError
 
     for p in ("/usr/bin/setpriv", "/usr/sbin/setpriv"):
         if os.path.exists(p):
@@ -309,7 +309,7 @@ class _Server:
 
     def _frame(self, timeout: float | None, cap: int) -> bytes | None:
         """The next frame of at most ``cap`` bytes, or None if none within ``timeout``;
-        ``EOFError`` if the server went, :class:`~roadbench.bench.wire.WireError` if a
+        ``EOFError`` if the server went, :class:`~roadbench.bench.running.wire.WireError` if a
         frame breaks the cap (the server is then unusable)."""
         fd = self.proc.stdout.fileno()
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -403,16 +403,16 @@ class DiscoveredEstimator:
     description: str
     origin: str
     source: tuple[str, str] = ("", "")
-    #: what it needs of a scenario (:mod:`roadbench.bench.capabilities`), as reported and
+    #: what it needs of a scenario (:mod:`roadbench.bench.running.capabilities`), as reported and
     #: validated; none when the report was missing or invalid
     requires: Any = None
 
 
 def _requirements(reported: Any) -> Any:
     """A discovery report's ``requires`` as a validated
-    :class:`~roadbench.bench.capabilities.Requirements`: lists of at most 64 known channel
+    :class:`~roadbench.bench.running.capabilities.Requirements`: lists of at most 64 known channel
     names, sensor-grade names and unknown-set sizes; anything else is no declaration."""
-    from roadbench.bench.capabilities import Requirements
+    from roadbench.bench.running.capabilities import Requirements
 
     if not isinstance(reported, dict):
         return Requirements()
@@ -447,7 +447,7 @@ def plugin_sources() -> list[tuple[str, str]]:
     (``DISTRIBUTION:NAME`` from distribution metadata, this environment's and the
     :data:`SANDBOX_PATH` directories', filtered by ``ROADBENCH_PLUGINS`` as at load) and the
     ``ROADBENCH_PLUGIN_MODULES``, as ``(kind, name)``."""
-    from roadbench.bench.plugins import _allowed, _canonical_dist
+    from roadbench.bench.running.plugins import _allowed, _canonical_dist
 
     wanted = os.environ.get("ROADBENCH_PLUGINS")
     allow = None if wanted is None else {w.strip() for w in wanted.split(",") if w.strip()}
@@ -494,8 +494,9 @@ class Sandbox:
         each in a sandboxed cell that imported that plugin alone (this process never
         does): validated names, versions, descriptions. A plugin whose listing fails lists
         nothing; a name two plugins claim raises
-        :class:`~roadbench.bench.worker.SandboxError`, as does a server that cannot start."""
-        from roadbench.bench.worker import SandboxError
+        :class:`~roadbench.bench.running.worker.SandboxError`, as does a server that cannot
+        start."""
+        from roadbench.bench.running.worker import SandboxError
 
         found: dict[str, DiscoveredEstimator] = {}
         try:
@@ -547,9 +548,9 @@ class Sandbox:
                  stop: threading.Event | None = None,
                  online_chunk: int | None = None) -> WorkerResult:
         """Run ``estimator`` on ``task`` in a fresh cell of this thread's server: a
-        :class:`~roadbench.bench.worker.WorkerResult` whose times this process measured
+        :class:`~roadbench.bench.running.worker.WorkerResult` whose times this process measured
         and whose error is one of :data:`ERRORS`."""
-        from roadbench.bench.worker import WorkerResult
+        from roadbench.bench.running.worker import WorkerResult
 
         if stop is not None and stop.is_set():
             return WorkerResult("interrupted", error="interrupted before it started")

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import UPPER_DESCRIPTIONS
-from roadbench.bench.statistics import N_BOOT, SEED
+from roadbench.bench.reporting.statistics import N_BOOT, SEED
+from roadbench.bench.running.anchors import UPPER_DESCRIPTIONS
 
 __all__ = ["leaderboard_md", "markdown_table", "formatted", "environments"]
 
@@ -60,7 +60,7 @@ def leaderboard_md(b: Any, tables: dict[str, pd.DataFrame], naive: str,
                    upper: str = "reference") -> str:
     """The leaderboard in Markdown: the summary with intervals and shared ranks, the
     paired tests, the breakdown ``tables`` (axis → medians) and the failures of the
-    :class:`~roadbench.bench.leaderboard.Board` ``b``."""
+    :class:`~roadbench.bench.reporting.leaderboard.Board` ``b``."""
     summ = b.summary
     n_shared = int(summ["shared_scenarios"].iloc[0]) if len(summ) else 0
     parts = ["# roadbench leaderboard", "",

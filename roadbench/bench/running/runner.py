@@ -2,7 +2,7 @@
 
 The parent prepares each scenario's :class:`~roadbench.scenarios.task.Task` and
 :class:`~roadbench.scenarios.task.Truth` (drives from the cache), sends only the task to a worker
-(:func:`roadbench.bench.worker.run_isolated`), validates and scores what comes back, and
+(:func:`roadbench.bench.running.worker.run_isolated`), validates and scores what comes back, and
 appends the row to the results store. Workers run through any
 ``concurrent.futures.Executor``: local threads each driving one worker process
 (``executor="process"``, ``jobs`` at a time), or Dask distributed
@@ -15,7 +15,7 @@ A hidden run (``secret=``, :class:`~roadbench.scenarios.secret.SecretKey`) draws
 scenario from the key and a nonce of the run (:meth:`Scenario.keyed`), never caches its
 drives, makes the parent non-dumpable (its memory and environment unreadable through
 ``/proc``), keeps the run directory private, never imports a plugin, and runs every
-estimate in the bubblewrap sandbox (:mod:`roadbench.bench.sandbox`); its rows carry the
+estimate in the bubblewrap sandbox (:mod:`roadbench.bench.running.sandbox`); its rows carry the
 key's fingerprint, which is part of their key, and an HMAC (docs/security.md).
 """
 
@@ -43,13 +43,13 @@ import pandas as pd
 from roadbench._code import code_fingerprint
 from roadbench._environment import describe as describe_environment
 from roadbench._version import __version__
-from roadbench.bench.capabilities import skip_not_applicable
-from roadbench.bench.estimator import Estimate, InvalidEstimate, validate_estimate
-from roadbench.bench.forkserver import make_undumpable, serving
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.scoring import score
-from roadbench.bench.store import ResultsStore, canonical_options, fingerprint, row_key
-from roadbench.bench.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
+from roadbench.bench.running.capabilities import skip_not_applicable
+from roadbench.bench.running.estimator import Estimate, InvalidEstimate, validate_estimate
+from roadbench.bench.running.forkserver import make_undumpable, serving
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.scoring import score
+from roadbench.bench.running.store import ResultsStore, canonical_options, fingerprint, row_key
+from roadbench.bench.running.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
 from roadbench.physics.road import ISO8608_GD0
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
@@ -63,7 +63,7 @@ __all__ = ["run", "RunSummary", "RunInterrupted", "scenario_config", "REFERENCE"
 REFERENCE = "reference"
 REFERENCE_VERSION = "1"
 #: The oracle row (world 2): the one-road posterior mean of the true model
-#: (roadbench.bench.oracle; version 1, in older stores: the two-road RTS smoother).
+#: (roadbench.bench.running.oracle; version 1, in older stores: the two-road RTS smoother).
 ORACLE = "oracle"
 ORACLE_VERSION = "2"
 
@@ -89,8 +89,8 @@ def reference_estimate(task: Task, truth: Truth) -> Estimate:
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
-    """The oracle (trusted parent only): :func:`roadbench.bench.oracle.oracle_estimate`."""
-    from roadbench.bench.oracle import oracle_estimate as _oracle
+    """The oracle (trusted parent only): :func:`roadbench.bench.running.oracle.oracle_estimate`."""
+    from roadbench.bench.running.oracle import oracle_estimate as _oracle
 
     return _oracle(task, truth)
 
@@ -202,7 +202,7 @@ def _finish(row: dict[str, Any], task: Task, truth: Truth, res: WorkerResult,
         try:
             est = validate_estimate(res.estimate, task)
         except InvalidEstimate as exc:
-            from roadbench.bench.sandbox import ERRORS
+            from roadbench.bench.running.sandbox import ERRORS
 
             row.update(status="invalid", error=ERRORS["invalid"] if row.get(
                 "key_fingerprint") else f"invalid estimate: {exc}")
@@ -256,7 +256,7 @@ def _prepared(pending: dict, cache: DriveCache | None, pool: Any, window: int):
 def _dask_estimate(task: Task, estimator: str, options: dict[str, Any],
                    timeout: float | None, memory_limit: int | None) -> WorkerResult:
     """One hidden estimate on a Dask worker, in that worker's own sandbox
-    (:class:`~roadbench.bench.sandbox.Sandbox`, one per worker process, closed at its
+    (:class:`~roadbench.bench.running.sandbox.Sandbox`, one per worker process, closed at its
     exit): the worker is a trusted process, like this one; the estimate never runs
     outside a sandbox."""
     global _WORKER_BOX
@@ -264,7 +264,7 @@ def _dask_estimate(task: Task, estimator: str, options: dict[str, Any],
     if _WORKER_BOX is None:
         import atexit
 
-        from roadbench.bench.sandbox import Sandbox
+        from roadbench.bench.running.sandbox import Sandbox
 
         _WORKER_BOX = Sandbox()
         atexit.register(_WORKER_BOX.close)
@@ -355,11 +355,11 @@ def run(
 ) -> RunSummary:
     """Run ``estimators`` on ``scenarios``, appending scored rows to ``out_dir``.
 
-    Resumable: rows whose key (:func:`roadbench.bench.store.row_key`: scenario, estimator,
+    Resumable: rows whose key (:func:`roadbench.bench.running.store.row_key`: scenario, estimator,
     version, ``options[name]``, the vehicle's parameters, ...) already has an ``ok`` row
     are skipped; failures are rerun. ``executor`` is ``"process"``, ``"dask"`` or any
     ``concurrent.futures.Executor`` (whose ``submit`` accepts
-    :func:`roadbench.bench.worker.run_isolated`). ``timeout`` (s) and ``memory_limit``
+    :func:`roadbench.bench.running.worker.run_isolated`). ``timeout`` (s) and ``memory_limit``
     (bytes) apply per estimate. ``save_estimates`` keeps every competitor's accepted
     estimate under ``out_dir/estimates`` (:func:`estimate_path`; never the reference's,
     which is derived from the truth). ``progress``: a bar on a terminal, else a line per
@@ -367,13 +367,13 @@ def run(
     before any work. On SIGINT or SIGTERM the local workers are killed at once, every
     finished row is kept and :class:`RunInterrupted` (a ``KeyboardInterrupt``) is raised.
     ``secret``: a hidden run (module docstring). ``anchors`` adds the score's lower anchor
-    (:data:`roadbench.bench.anchors.LOWER`) when it is registered, as ``roadbench run``
+    (:data:`roadbench.bench.running.anchors.LOWER`) when it is registered, as ``roadbench run``
     does. ``oracle`` adds the oracle row of every scenario (default: for world-2 scenarios
     only, so paper-world runs are unchanged). Rows of world-2 scenarios carry ``world``
     and ``sensor``; a store holding rows of another world is refused
     (:func:`check_world`). A pair whose estimator cannot use the scenario (its
     ``requires``) is not run: it gets a ``not applicable`` row, before any drive is
-    simulated (:mod:`roadbench.bench.capabilities`). Returns a :class:`RunSummary`.
+    simulated (:mod:`roadbench.bench.running.capabilities`). Returns a :class:`RunSummary`.
     """
     t_start = time.perf_counter()
     scenarios = [Scenario.coerce(s) for s in scenarios]
@@ -393,7 +393,7 @@ def run(
     check_world(store, scenarios)  # before keyed: the ids and worlds are the public ones
     done = store.completed()  # a store whose hidden rows do not verify raises here
     if hidden:  # before any work: bwrap, the view, the executor (bad input: exit 2)
-        from roadbench.bench.sandbox import Sandbox, check_outside_view, require_bwrap
+        from roadbench.bench.running.sandbox import Sandbox, check_outside_view, require_bwrap
 
         require_bwrap()
         if not (isinstance(executor, str) and executor in ("process", "dask")):
@@ -415,7 +415,7 @@ def run(
         estimators = list(infos)
     else:
         if anchors:
-            from roadbench.bench.anchors import with_anchors
+            from roadbench.bench.running.anchors import with_anchors
 
             estimators = with_anchors(estimators)
         infos = {name: get_estimator(name) for name in estimators}  # unknown names raise
@@ -553,8 +553,8 @@ def _discovered(box: Any, names: Sequence[str], anchors: bool) -> dict[str, Any]
     """The estimators ``names`` (and the lower anchor when ``anchors`` and it is
     registered) as the sandboxed discovery lists them; ``UnknownEstimatorError`` for a
     name it does not list (this process imports no plugin)."""
-    from roadbench.bench.anchors import LOWER
-    from roadbench.bench.plugins import UnknownEstimatorError
+    from roadbench.bench.running.anchors import LOWER
+    from roadbench.bench.running.plugins import UnknownEstimatorError
 
     found = box.discover()
     names = list(names)

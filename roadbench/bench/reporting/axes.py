@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.statistics import (
+from roadbench.bench.reporting.statistics import (
     N_BOOT,
     SEED,
     bootstrap_indices,

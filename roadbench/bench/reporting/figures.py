@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import UPPER
-from roadbench.bench.profiles import pareto_front, performance_profile
+from roadbench.bench.reporting.profiles import pareto_front, performance_profile
+from roadbench.bench.running.anchors import UPPER
 
 __all__ = ["Figure", "figures", "styles", "AXES"]
 

@@ -1,7 +1,7 @@
 """Run one estimate in its own process, sent only the public task.
 
 :func:`run_isolated` writes the pickled :class:`~roadbench.scenarios.task.Task` to a private
-temporary directory, starts ``python -m roadbench.bench.worker`` there, and waits with a
+temporary directory, starts ``python -m roadbench.bench.running.child`` there, and waits with a
 timeout. The child loads the estimator by name, runs it, and writes back plain arrays
 and JSON (never a pickle: the parent does not unpickle what a plugin produced). A crash,
 a ``sys.exit``, a signal, a timeout or a memory limit becomes a failure with a reason;
@@ -36,7 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from roadbench.bench.estimator import Estimate
+from roadbench.bench.running.child import _tail
+from roadbench.bench.running.estimator import Estimate
 
 if TYPE_CHECKING:
     from roadbench.scenarios.task import Task
@@ -46,7 +47,6 @@ __all__ = ["WorkerResult", "run_isolated", "DEFAULT_MEMORY_LIMIT", "sandbox_user
 
 #: Address-space limit of a worker (bytes): 6 GiB.
 DEFAULT_MEMORY_LIMIT = 6 << 30
-_LOG_TAIL = 400
 
 
 @dataclass
@@ -61,19 +61,6 @@ class WorkerResult:
     error: str = ""
     log_tail: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
-
-
-def _tail(path: Path) -> str:
-    try:
-        with open(path, "rb") as fh:
-            fh.seek(0, 2)
-            size = fh.tell()
-            fh.seek(max(0, size - 4000))
-            text = fh.read().decode("utf-8", "replace")
-    except OSError:
-        return ""
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    return lines[-1][-_LOG_TAIL:] if lines else ""
 
 
 class SandboxError(RuntimeError):
@@ -182,7 +169,7 @@ def check_sandbox() -> None:
             _hand_over(tmp, True)
             proc = subprocess.run(
                 [*prefix, sys.executable, "-c",
-                 "import os, roadbench.bench.worker; assert os.geteuid() != 0 or "
+                 "import os, roadbench.bench.running.worker; assert os.geteuid() != 0 or "
                  f"{user is None!r}"], cwd=tmp,
                 env=env, capture_output=True, text=True,
             )
@@ -208,7 +195,7 @@ def worker_env() -> dict[str, str]:
     current directory, plus where it found the ``ROADBENCH_PLUGIN_MODULES``), because the
     worker runs in a private temporary directory where a relative path means something
     else."""
-    from roadbench.bench.plugins import plugin_module_paths
+    from roadbench.bench.running.plugins import plugin_module_paths
 
     env = dict(os.environ)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -237,7 +224,7 @@ def run_isolated(
     (the runner's Ctrl-C), the worker is killed within about 0.05 s and the result has
     status ``"interrupted"``; ``sandbox`` as in the module docstring (hidden runs);
     ``online_chunk``: run it online, causally, in chunks of that many samples
-    (:func:`roadbench.bench.online.causal_estimate`). Returns a :class:`WorkerResult`."""
+    (:func:`roadbench.bench.running.online.causal_estimate`). Returns a :class:`WorkerResult`."""
     if stop is not None and stop.is_set():
         return WorkerResult("interrupted", error="interrupted before it started")
     with tempfile.TemporaryDirectory(prefix="roadbench-worker-") as tmp:
@@ -275,10 +262,10 @@ def run_isolated(
 
 def _start(tmp: Path, log: Path, sandbox: bool) -> Any:
     """Start the worker for the task in ``tmp``: forked from this thread's server inside
-    :func:`roadbench.bench.forkserver.serving`, else (or if the server fails) a fresh
+    :func:`roadbench.bench.running.forkserver.serving`, else (or if the server fails) a fresh
     interpreter. Returns a handle with ``wait(timeout) -> exit code | None`` and
     ``kill()``."""
-    from roadbench.bench import forkserver
+    from roadbench.bench.running import forkserver
 
     session = forkserver.current_session()
     if session is not None:
@@ -293,7 +280,7 @@ def _start(tmp: Path, log: Path, sandbox: bool) -> Any:
     _hand_over(tmp, sandbox)
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [*prefix, sys.executable, "-m", "roadbench.bench.worker", str(tmp)],
+            [*prefix, sys.executable, "-m", "roadbench.bench.running.child", str(tmp)],
             cwd=tmp, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=out,
             start_new_session=True,
         )
@@ -306,7 +293,7 @@ def _server_key(sandbox: bool) -> tuple:
 
 
 def _start_server(sandbox: bool) -> Any:
-    from roadbench.bench.forkserver import ForkServer
+    from roadbench.bench.running.forkserver import ForkServer
 
     home = Path(tempfile.mkdtemp(prefix="roadbench-forkserver-"))
     try:
@@ -383,75 +370,3 @@ def _collect(tmp: Path, code: int, log: Path) -> WorkerResult:
                    info=res.get("info", {}))
     return WorkerResult("ok", estimate=est, wall_s=res["wall_s"], cpu_s=res["cpu_s"],
                         log_tail=tail, meta={"pid": res.get("pid")})
-
-
-# ----------------------------------------------------------------------------- child
-def _watch_parent(parent: int) -> None:
-    while True:
-        time.sleep(1.0)
-        if os.getppid() != parent:  # orphaned: the runner was killed
-            os._exit(1)
-
-
-def _child(tmp: Path) -> None:
-    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
-    job = json.loads((tmp / "job.json").read_text())
-    os.environ.update(job.get("env") or {})
-    tempfile.tempdir = None  # TMPDIR may have changed (a forked child)
-    if "NUMBA_CACHE_DIR" in (job.get("env") or {}) and "numba" in sys.modules:
-        # numba read its configuration when the server imported it: a plugin's own
-        # cached functions must use this estimate's private directory
-        sys.modules["numba"].config.CACHE_DIR = job["env"]["NUMBA_CACHE_DIR"]
-    limit = job.get("memory_limit")
-    if limit:
-        import resource
-
-        resource.setrlimit(resource.RLIMIT_AS, (int(limit), int(limit)))
-    result: dict[str, Any] = {"status": "failed", "pid": os.getpid()}
-    try:
-        task = pickle.loads((tmp / "task.pkl").read_bytes())
-        (tmp / "task.pkl").unlink()
-        from roadbench.bench.plugins import get_estimator
-
-        cls = get_estimator(job["estimator"]).cls
-        estimator = cls(**job["options"])
-        t0, c0 = time.perf_counter(), time.process_time()
-        if job.get("online_chunk"):
-            from roadbench.bench.online import causal_estimate
-
-            est = causal_estimate(estimator, task, int(job["online_chunk"]))
-        else:
-            est = estimator.estimate(task)
-        result["wall_s"] = time.perf_counter() - t0
-        result["cpu_s"] = time.process_time() - c0
-        if not isinstance(est, Estimate):
-            raise TypeError(f"estimate() returned {type(est).__name__}, not roadbench.Estimate")
-        arrays = {"profile": np.asarray(est.profile, dtype=float)}
-        if est.states is not None:
-            arrays["states"] = np.asarray(est.states, dtype=float)
-        params = est.parameters if isinstance(est.parameters, dict) else {}
-        result.update(
-            status="ok",
-            parameters={str(k): _number(v) for k, v in params.items()},
-            info=json.loads(json.dumps(est.info if isinstance(est.info, dict) else {},
-                                       default=str)),
-        )
-        np.savez(tmp / "arrays.npz", **arrays)
-    except MemoryError:
-        result["error"] = "MemoryError: the estimator exceeded the worker's memory limit"
-    except SystemExit as exc:
-        result["error"] = f"the estimator called sys.exit({exc.code!r})"
-    except BaseException as exc:  # noqa: BLE001 - every failure is a row, not a crash
-        result["error"] = f"{type(exc).__name__}: {exc}"
-    (tmp / "result.json").write_text(json.dumps(result, default=str))
-
-
-def _number(v: Any) -> Any:
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return str(v)
-
-
-if __name__ == "__main__":
-    _child(Path(sys.argv[1]))

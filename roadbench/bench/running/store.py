@@ -127,7 +127,7 @@ def key_fields(row: dict[str, Any]) -> dict[str, str]:
         # hidden runs: the secret key's fingerprint (never the key); NaN/"" for public rows
         "key_fingerprint": (row.get("key_fingerprint") or None)
         if isinstance(row.get("key_fingerprint"), str) else None,
-        # the online track (roadbench.bench.online): its track and chunk length
+        # the online track (roadbench.bench.running.online): its track and chunk length
         "track": _online(row, "track"),
         "chunk": _online(row, "chunk"),
     }

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import ORACLE, UPPER, UPPER_NAMES
-from roadbench.bench.statistics import ALPHA
+from roadbench.bench.reporting.statistics import ALPHA
+from roadbench.bench.running.anchors import ORACLE, UPPER, UPPER_NAMES
 
 __all__ = ["leaderboard_text", "online_text", "interval_text", "WIDTH"]
 
@@ -166,7 +166,7 @@ def _wrap(text: str, width: int, prefix: str = "") -> list[str]:
 
 def leaderboard_text(b: Any, lower: str, upper: str, *, wide: bool = False,
                      width: int = WIDTH, environment: str = "") -> str:
-    """The :class:`~roadbench.bench.leaderboard.Board` ``b`` for a terminal: a title line,
+    """The :class:`~roadbench.bench.reporting.leaderboard.Board` ``b`` for a terminal: a title line,
     the summary table, the legend, the notes (each once), the failures. Every line is at
     most ``width`` characters unless ``wide`` (every column, names and errors in full,
     the numerical ``environment``); ranks only where the summary has them."""
@@ -200,7 +200,7 @@ def leaderboard_text(b: Any, lower: str, upper: str, *, wide: bool = False,
 
 def online_text(summ: pd.DataFrame, *, wide: bool = False, width: int = WIDTH) -> str:
     """The online track's section for a terminal, from
-    :func:`roadbench.bench.online.online_summary` (empty when ``summ`` is)."""
+    :func:`roadbench.bench.running.online.online_summary` (empty when ``summ`` is)."""
     if summ.empty:
         return ""
 

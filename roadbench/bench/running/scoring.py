@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from roadbench.bench.estimator import Estimate
+from roadbench.bench.running.estimator import Estimate
 from roadbench.scenarios.task import Task, Truth
 
 __all__ = ["score", "combined_profile", "SCORE_COLUMNS"]

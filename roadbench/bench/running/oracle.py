@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from roadbench.bench.estimator import Estimate
+from roadbench.bench.running.estimator import Estimate
 from roadbench.estimation.smoother import oracle_smoother, pavement_compliance, road_prior
 from roadbench.physics.pavement import Pavement
 from roadbench.scenarios.task import Task, Truth

@@ -1,15 +1,15 @@
 """The online track: estimators scored causally, one observation chunk at a time.
 
-An online estimator implements :meth:`~roadbench.bench.estimator.Estimator.reset` (the
-env's ``info["task"]``) and :meth:`~roadbench.bench.estimator.Estimator.step` (one
+An online estimator implements :meth:`~roadbench.bench.running.estimator.Estimator.reset` (the
+env's ``info["task"]``) and :meth:`~roadbench.bench.running.estimator.Estimator.step` (one
 ``RoadProfile-v0`` observation chunk in, the road under both wheels for that chunk out,
 m). :func:`causal_estimate` feeds a task's window to it exactly as ``RoadProfile-v0``
 does (chunk ``k`` holds samples ``[k·chunk, (k+1)·chunk)``, the last one zero-padded) and
 keeps the valid part of every answer: sample ``i``'s estimate is produced before any
 measurement after its chunk is shown. It runs in the worker process like an offline
-estimate (:func:`roadbench.bench.worker.run_isolated` with ``online_chunk``), so the
+estimate (:func:`roadbench.bench.running.worker.run_isolated` with ``online_chunk``), so the
 truth never reaches the estimator; the parent scores the assembled profile with the
-same :func:`~roadbench.bench.scoring.score` as the offline track.
+same :func:`~roadbench.bench.running.scoring.score` as the offline track.
 
 :func:`run_online` writes rows into the same results store with ``track = "online"``
 (part of the row key, so an online and an offline row of one estimator never collide)
@@ -29,58 +29,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from roadbench.bench.estimator import Estimate, Estimator
-from roadbench.bench.forkserver import serving
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.store import ResultsStore, row_key
-from roadbench.bench.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
+from roadbench.bench.running.causal import DEFAULT_CHUNK, causal_estimate, is_online
+from roadbench.bench.running.forkserver import serving
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.store import ResultsStore, row_key
+from roadbench.bench.running.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, run_isolated
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from roadbench.bench.runner import RunSummary
-    from roadbench.scenarios.task import Task
+    from roadbench.bench.running.runner import RunSummary
 
 __all__ = ["causal_estimate", "run_online", "is_online", "render_online_track",
            "ONLINE_TRACK", "DEFAULT_CHUNK"]
 
 ONLINE_TRACK = "online"
-#: Samples per step of an online run (0.25 s at dt = 0.0005 s).
-DEFAULT_CHUNK = 500
-
-
-def is_online(cls: type) -> bool:
-    """True if the estimator class implements both ``reset`` and ``step``."""
-    return all(getattr(cls, m, None) is not getattr(Estimator, m) for m in ("reset", "step"))
-
-
-def causal_estimate(estimator: Estimator, task: Task, chunk: int = DEFAULT_CHUNK) -> Estimate:
-    """Run ``estimator`` online over ``task``'s window in chunks of ``chunk`` samples;
-    returns the :class:`Estimate` (profile (N, 2) m; parameters: the estimator's
-    ``online_parameters()`` if it has one, else the nominal values)."""
-    from roadbench.env.road_profile import public_task_info
-
-    n, chunk = task.n_samples, int(chunk)
-    estimator.reset(public_task_info(task))
-    data = {c: task.measurements[c].to_numpy() for c in task.channels}
-    profile = np.empty((n, 2))
-    for i0 in range(0, n, chunk):
-        i1 = min(i0 + chunk, n)
-        obs = {}
-        for c, v in data.items():
-            o = np.zeros(chunk)
-            o[: i1 - i0] = v[i0:i1]
-            obs[c] = o
-        out = np.asarray(estimator.step(obs), dtype=float)
-        if out.shape != (chunk, 2):
-            raise ValueError(f"step() returned shape {out.shape}, expected ({chunk}, 2)")
-        profile[i0:i1] = out[: i1 - i0]
-    get = getattr(estimator, "online_parameters", None)
-    params = dict(get()) if callable(get) else {
-        p: float(getattr(task.nominal, p)) for p in task.unknowns}
-    return Estimate(profile=profile, parameters=params, info={"chunk": chunk})
 
 
 def run_online(
@@ -98,10 +63,10 @@ def run_online(
     secret: Any = None,
 ) -> RunSummary:
     """Score ``estimators`` online on ``scenarios`` into ``out_dir`` (resumable, like
-    :func:`roadbench.bench.runner.run`); returns a ``RunSummary``. Raises ``ValueError``
+    :func:`roadbench.bench.running.runner.run`); returns a ``RunSummary``. Raises ``ValueError``
     for a hidden run (``secret``), an estimator without ``reset``/``step``, or a chunk < 1."""
-    from roadbench.bench.runner import RunSummary, _base_row, _finish, _prepare
-    from roadbench.bench.store import fingerprint
+    from roadbench.bench.running.runner import RunSummary, _base_row, _finish, _prepare
+    from roadbench.bench.running.store import fingerprint
 
     if secret is not None:
         raise ValueError("hidden (secret-keyed) online runs are not supported yet")

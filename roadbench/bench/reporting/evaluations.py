@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.statistics import N_BOOT, SEED, bootstrap_indices, condition_of
+from roadbench.bench.reporting.statistics import N_BOOT, SEED, bootstrap_indices, condition_of
 
 __all__ = ["fingerprints", "split", "redact", "side_by_side", "REDACTED", "hidden_notes"]
 
