@@ -367,7 +367,9 @@ def _copy_kernels(py: Path, dest: Path) -> None:
         return
     sub = dest / f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
     sub.mkdir(parents=True, exist_ok=True)
-    for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]"):
+    from roadbench.estimation._kernels import CACHE_FILES
+
+    for pattern in CACHE_FILES:
         for f in (src / "__pycache__").glob(pattern):
             shutil.copyfile(f, sub / f.name)
 

@@ -248,7 +248,7 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     from roadbench.estimation import _kernels
 
     src = Path(_kernels.__file__).resolve().parent / "__pycache__"
-    if not list(src.glob("_kernels.*.nbi")):
+    if not list(src.glob("_kernels_modal.*.nbi")):
         _kernels.horner_pair(np.ones((2, 3)), np.array([0.5 + 0.1j]))  # compile one
     env = _child_env(tmp_path, sandbox=True)
     assert Path(env["NUMBA_CACHE_DIR"]).parent == tmp_path
@@ -262,7 +262,7 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     finally:
         numba.config.CACHE_DIR = old
     copied = sorted(p.name for p in expected_dir.iterdir())
-    originals = sorted(p.name for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]")
+    originals = sorted(p.name for pattern in _kernels.CACHE_FILES
                        for p in src.glob(pattern))  # the generated passes' too
     assert copied == originals and copied
     for name in copied:

@@ -183,7 +183,7 @@ class _Kernels:
         # numba.core.caching._CacheLocator.get_suitable_cache_subpath
         sub = f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
         (self.dir / sub).mkdir()
-        for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]"):
+        for pattern in _kernels.CACHE_FILES:
             for f in sorted((src / "__pycache__").glob(pattern)):
                 data = f.read_bytes()
                 (self.dir / sub / f.name).write_bytes(data)

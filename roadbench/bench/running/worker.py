@@ -104,7 +104,7 @@ def _child_env(tmp: Path, sandbox: bool) -> dict[str, str]:
 
 def _copy_kernel_cache(dest: Path) -> bool:
     """Give a sandboxed worker a private copy of roadbench's own compiled numba kernels
-    (``roadbench/estimation/__pycache__/_kernels.*.nbi|nbc`` and ``_lane_kernels.*``,
+    (``roadbench/estimation/__pycache__``: ``_kernels.CACHE_FILES``,
     written by any earlier unsandboxed use), laid out as numba's ``NUMBA_CACHE_DIR``
     locator expects. Without it the worker, which cannot write the in-tree cache,
     recompiles every kernel (measured: ``mve-nominal`` 5.5 CPU-s instead of 0.4, and a
@@ -114,7 +114,7 @@ def _copy_kernel_cache(dest: Path) -> bool:
     from roadbench.estimation import _kernels
 
     src = Path(_kernels.__file__).resolve().parent
-    files = sorted(f for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]")
+    files = sorted(f for pattern in _kernels.CACHE_FILES
                    for f in (src / "__pycache__").glob(pattern))
     if not files:
         return False
