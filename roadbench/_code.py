@@ -28,7 +28,10 @@ __all__ = ["PRESENTATION", "PACKAGES", "code_fingerprint", "installed_sources",
 PACKAGES = ("roadbench", "roadbench_baselines")
 #: Modules (paths inside the distribution) that never run while a row is computed.
 PRESENTATION = frozenset({
-    "roadbench/cli.py", "roadbench/submit.py", "roadbench/evaluate.py",
+    *(f"roadbench/cli/{m}.py" for m in ("__init__", "__main__", "_board", "_common",
+                                         "_drives")),
+    "roadbench/submit.py", "roadbench/evaluate/__init__.py",
+    "roadbench/evaluate/environment.py",
     "roadbench/bundle.py", "roadbench/scaffold.py", "roadbench/assess.py",
     "roadbench/testing.py",
     *(f"roadbench/bench/reporting/{m}.py" for m in (

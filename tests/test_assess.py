@@ -165,9 +165,9 @@ def slow_plugin(monkeypatch):
 def test_assess_reports_progress_while_estimating(exported, tmp_path, capsys, monkeypatch,
                                                   slow_plugin):
     """Issue 13 item 11. Old code: nothing between 'estimating ...' and the result."""
-    import roadbench.cli
+    import roadbench.cli._drives
 
-    monkeypatch.setattr(roadbench.cli, "HEARTBEAT_S", 0.1)
+    monkeypatch.setattr(roadbench.cli._drives, "HEARTBEAT_S", 0.1)
     path, *_ = exported
     assert main(["assess", str(path), "--speed", "15", "--estimator", "t-slow",
                  "--out", str(tmp_path / "out")]) == 0

@@ -318,7 +318,7 @@ def test_a_plugin_module_that_would_replace_a_trusted_one_is_found(tmp_path):
     (tmp_path / "my_helper.py").write_text("")
     (tmp_path / "roadbench_my_plugin-0.1.0.dist-info").mkdir()
     (tmp_path / "bin").mkdir()
-    assert ev._shadowing(Path(sys.executable), tmp_path, dict(os.environ)) == [
+    assert ev.environment._shadowing(Path(sys.executable), tmp_path, dict(os.environ)) == [
         "numpy", "roadbench"]
 
 

@@ -120,7 +120,7 @@ def test_a_large_enough_suite_ranks_a_clearly_worse_estimator_last(tmp_path, cap
 
 
 def test_the_board_after_run_is_the_terminal_one(tmp_path, capsys):
-    from roadbench.cli import _run_summary
+    from roadbench.cli._board import _run_summary
 
     text = _run_summary(_run(tmp_path, suite_ids("quick"), QUICKISH))
     assert text == _board(tmp_path, capsys)[:-1]  # print adds the newline

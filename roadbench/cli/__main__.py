@@ -1,0 +1,7 @@
+"""``python -m roadbench.cli``."""
+
+import sys
+
+from roadbench.cli import main
+
+sys.exit(main())
