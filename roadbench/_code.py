@@ -35,7 +35,7 @@ PRESENTATION = frozenset({
     "roadbench/bundle.py", "roadbench/scaffold.py", "roadbench/assess.py",
     "roadbench/testing.py",
     *(f"roadbench/bench/reporting/{m}.py" for m in (
-        "__init__", "axes", "evaluations", "figures", "leaderboard", "markdown", "page",
+        "__init__", "axes", "check", "evaluations", "figures", "leaderboard", "markdown", "page",
         "profiles", "season", "statistics", "terminal")),
     "roadbench/physics/plotting.py",
 })

@@ -99,3 +99,10 @@ def test_a_row_is_keyed_by_its_code_never_by_its_release():
     old = {k: v for k, v in row.items() if k != "code"}
     assert row_key(old) != row_key(row)
     assert row_key({**old, "roadbench_version": "0.1.0"}) != row_key(row)
+
+
+def test_every_presentation_module_exists():
+    """A moved module left in PRESENTATION under its old path would leave its new path
+    fingerprinted and the list naming nothing."""
+    assert PRESENTATION <= set(installed_sources()), sorted(
+        PRESENTATION - set(installed_sources()))

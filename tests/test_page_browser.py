@@ -133,7 +133,7 @@ def _saved_page(tmp_path):
 
     from roadbench.bench.reporting.leaderboard import load_results, render
     from roadbench.bench.running.estimator import Estimate
-    from roadbench.bench.running.runner import _save_estimate, estimate_path
+    from roadbench.bench.running.rows import _save_estimate, estimate_path
     from roadbench.bench.running.store import ResultsStore
 
     store = ResultsStore(tmp_path)

@@ -107,7 +107,7 @@ def test_committed_stores_load_with_one_row_per_old_key(directory):
     load with exactly one row per old key; but a
     run of today's code does not take them as done: nothing recorded which code computed
     them (only a release number), so they are recomputed once (roadbench._code)."""
-    from roadbench.bench.running.runner import _base_row
+    from roadbench.bench.running.rows import _base_row
     from roadbench.bench.running.store import fingerprint
 
     store = ResultsStore(ROOT / directory)

@@ -330,7 +330,7 @@ def test_oracle_beats_the_reference_on_a_paper_scenario():
 
 
 def test_suite_rows_of_world2_carry_the_world(tmp_path):
-    from roadbench.bench.running.runner import _base_row
+    from roadbench.bench.running.rows import _base_row
 
     row = _base_row(Scenario.parse("w2-A-v25-n5-u8-car-mems-s0"), "x", "1", {}, "sha")
     assert row["world"] == 2 and row["sensor"] == "mems"

@@ -12,7 +12,8 @@ _EXPORTS = by_module({
     ".running.runner": ("run", "RunSummary", "load_saved_estimate"),
     ".running.store": ("ResultsStore",),
     ".running.scoring": ("score",),
-    ".reporting.leaderboard": ("load_results", "render", "check", "publish"),
+    ".reporting.leaderboard": ("load_results", "render", "publish"),
+    ".reporting.check": ("check",),
 })
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

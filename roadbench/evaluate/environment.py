@@ -18,7 +18,7 @@ from typing import Any
 from urllib.parse import urlparse
 from urllib.request import url2pathname
 
-from roadbench.bench.running.sandbox import SANDBOX_PATH, system_binds
+from roadbench.bench.running.view import SANDBOX_PATH, system_binds
 from roadbench.bundle import Bundle, canonical_name
 
 __all__ = ["EvaluateError", "Limits", "LOCK", "MAX_PROBE_OUTPUT", "pinned_requirements",

@@ -65,7 +65,8 @@ def run_online(
     """Score ``estimators`` online on ``scenarios`` into ``out_dir`` (resumable, like
     :func:`roadbench.bench.running.runner.run`); returns a ``RunSummary``. Raises ``ValueError``
     for a hidden run (``secret``), an estimator without ``reset``/``step``, or a chunk < 1."""
-    from roadbench.bench.running.runner import RunSummary, _base_row, _finish, _prepare
+    from roadbench.bench.running.rows import _base_row, _finish
+    from roadbench.bench.running.runner import RunSummary, _prepare
     from roadbench.bench.running.store import fingerprint
 
     if secret is not None:
