@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from roadbench import make_task
 from roadbench.assess import assess, read_measurements, task_from_measurements
-from roadbench.bench.scoring import combined_profile
+from roadbench.bench.running.scoring import combined_profile
 from roadbench.cli import main
 from roadbench.condition.iri import iri
 from roadbench.physics.sensors import measure
@@ -152,7 +152,7 @@ def slow_plugin(monkeypatch):
     """The test plugins (t-slow: one second per estimate), in this process."""
     from pathlib import Path
 
-    from roadbench.bench.plugins import reset_plugins
+    from roadbench.bench.running.plugins import reset_plugins
 
     here = Path(__file__).parent
     monkeypatch.setenv("ROADBENCH_PLUGIN_MODULES", "roadbench_testplugins")
@@ -165,9 +165,9 @@ def slow_plugin(monkeypatch):
 def test_assess_reports_progress_while_estimating(exported, tmp_path, capsys, monkeypatch,
                                                   slow_plugin):
     """Issue 13 item 11. Old code: nothing between 'estimating ...' and the result."""
-    import roadbench.cli
+    import roadbench.cli._drives
 
-    monkeypatch.setattr(roadbench.cli, "HEARTBEAT_S", 0.1)
+    monkeypatch.setattr(roadbench.cli._drives, "HEARTBEAT_S", 0.1)
     path, *_ = exported
     assert main(["assess", str(path), "--speed", "15", "--estimator", "t-slow",
                  "--out", str(tmp_path / "out")]) == 0

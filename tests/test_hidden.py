@@ -138,7 +138,7 @@ def test_hidden_drives_are_never_cached(key, tmp_path):
 
 # ----------------------------------------------------------------------------- the battery
 def _sandbox_reason() -> str | None:
-    from roadbench.bench.worker import SandboxError, check_sandbox
+    from roadbench.bench.running.worker import SandboxError, check_sandbox
 
     if os.geteuid() != 0:
         return ("hidden runs are sandboxed by running workers as an unprivileged user, which "
@@ -197,8 +197,8 @@ def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkey
     reason = _sandbox_reason()
     if reason:
         pytest.skip(reason)
-    from roadbench.bench.runner import run
-    from roadbench.bench.store import UnverifiedRowsError
+    from roadbench.bench.running.runner import run
+    from roadbench.bench.running.store import UnverifiedRowsError
     from roadbench.scenarios.cache import DriveCache
 
     out = tmp_path / "run"
@@ -226,7 +226,7 @@ def test_hidden_runs_resume_and_never_mix_with_public_rows(tmp_path, key, monkey
 def test_no_worker_is_given_the_key_file_path(tmp_path, monkeypatch):
     """A public run made while $ROADBENCH_SECRET_KEY is set (Python API, no ``secret``)
     must not hand the key's path to a plugin, which could copy the key out."""
-    from roadbench.bench.worker import _child_env
+    from roadbench.bench.running.worker import _child_env
 
     monkeypatch.setenv("ROADBENCH_SECRET_KEY", "/some/where/hidden.key")
     monkeypatch.setenv("ROADBENCH_PLUGIN_MODULES", "roadbench_cheats")
@@ -244,11 +244,11 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     numba = pytest.importorskip("numba")
     from numba.core import caching
 
-    from roadbench.bench.worker import _child_env
+    from roadbench.bench.running.worker import _child_env
     from roadbench.estimation import _kernels
 
     src = Path(_kernels.__file__).resolve().parent / "__pycache__"
-    if not list(src.glob("_kernels.*.nbi")):
+    if not list(src.glob("_kernels_modal.*.nbi")):
         _kernels.horner_pair(np.ones((2, 3)), np.array([0.5 + 0.1j]))  # compile one
     env = _child_env(tmp_path, sandbox=True)
     assert Path(env["NUMBA_CACHE_DIR"]).parent == tmp_path
@@ -262,7 +262,7 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
     finally:
         numba.config.CACHE_DIR = old
     copied = sorted(p.name for p in expected_dir.iterdir())
-    originals = sorted(p.name for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]")
+    originals = sorted(p.name for pattern in _kernels.CACHE_FILES
                        for p in src.glob(pattern))  # the generated passes' too
     assert copied == originals and copied
     for name in copied:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from roadbench import make_task, simulate
-from roadbench.bench.oracle import oracle_estimate
-from roadbench.bench.plugins import get_estimator
-from roadbench.bench.scoring import score
+from roadbench.bench.running.oracle import oracle_estimate
+from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.scoring import score
 from roadbench.estimation.spectral import (
     expected_periodogram,
     one_road_response,
@@ -122,7 +122,7 @@ def test_phone_noise_free_recovers_the_road_like_the_oracle(cache):
 def test_the_runner_schedules_it_on_the_phone_grade_only():
     """Its declaration (``requires``): usable on every phone scenario of standard-w3 and on
     none of the other grades', checked on the scenario ids alone."""
-    from roadbench.bench.capabilities import unmet
+    from roadbench.bench.running.capabilities import unmet
     from roadbench.scenarios.scenario import Scenario
     from roadbench.scenarios.suites import suite_ids
 

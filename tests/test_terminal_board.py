@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from roadbench.bench.statistics import can_separate, pairwise, smallest_p
-from roadbench.bench.store import ResultsStore
-from roadbench.bench.terminal import interval_text
+from roadbench.bench.reporting.statistics import can_separate, pairwise, smallest_p
+from roadbench.bench.reporting.terminal import interval_text
+from roadbench.bench.running.store import ResultsStore
 from roadbench.cli import main
 from roadbench.scenarios.suites import suite_ids
 
@@ -120,7 +120,7 @@ def test_a_large_enough_suite_ranks_a_clearly_worse_estimator_last(tmp_path, cap
 
 
 def test_the_board_after_run_is_the_terminal_one(tmp_path, capsys):
-    from roadbench.cli import _run_summary
+    from roadbench.cli._board import _run_summary
 
     text = _run_summary(_run(tmp_path, suite_ids("quick"), QUICKISH))
     assert text == _board(tmp_path, capsys)[:-1]  # print adds the newline

@@ -2,7 +2,7 @@
 
 The trusted process (the runner, which holds the key and every ``Truth``) never imports
 a plugin and never touches a path a sandboxed process can write. It starts, per thread,
-one server under ``bwrap`` (:mod:`roadbench.bench.cell`): new user, pid, network, IPC,
+one server under ``bwrap`` (:mod:`roadbench.bench.running.cell`): new user, pid, network, IPC,
 UTS and cgroup namespaces, ``--die-with-parent``, a read-only view of only the system
 directories, the Python installation, the import roots of roadbench and of the plugins
 and a verified read-only copy of roadbench's compiled kernels; a private size-capped
@@ -11,11 +11,11 @@ as root (so an interpreter under ``/root`` can be shown) and the server inside i
 runs, through ``setpriv``, as the unprivileged ``ROADBENCH_WORKER_USER`` (default
 ``nobody``) with no capability left, so the sandbox is not the owner of root's files
 either; otherwise bwrap makes a user namespace of its own. Each estimate is a further
-cell inside it, in new namespaces of its own (:mod:`roadbench.bench.cell`).
+cell inside it, in new namespaces of its own (:mod:`roadbench.bench.running.cell`).
 
 The task goes in over the server's stdin and the answer comes back over its stdout, both
 pipes this process owns, as length-prefixed frames it reads with a cap computed from
-the task and parses without pickle (:mod:`roadbench.bench.wire`). Wall time is this
+the task and parses without pickle (:mod:`roadbench.bench.running.wire`). Wall time is this
 process's clock; CPU time is the kernel's account of the server's reaped children
 (``/proc/<server>/stat`` ``cutime + cstime``, which holds the estimate and everything it
 started), never a number the estimate reports. A failed row's error is one of the fixed
@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import importlib.metadata
-import importlib.util
 import json
 import os
 import re
@@ -45,19 +43,27 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from roadbench.bench import wire
-from roadbench.bench.estimator import Estimate
+from roadbench.bench.running import wire
+from roadbench.bench.running.estimator import Estimate
+from roadbench.bench.running.view import (
+    INSTALL_HINT,
+    SANDBOX_PATH,
+    check_outside_view,
+    plugin_sources,
+    require_bwrap,
+    sandbox_path,
+    system_binds,
+    view,
+)
 
 if TYPE_CHECKING:
-    from roadbench.bench.worker import WorkerResult
+    from roadbench.bench.running.worker import WorkerResult
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
            "DiscoveredEstimator", "check_outside_view", "plugin_sources", "SANDBOX_PATH",
-           "sandbox_path"]
+           "sandbox_path", "system_binds"]
 
-INSTALL_HINT = ("a hidden run sandboxes every estimate with bubblewrap (bwrap), which is "
-                "not installed: apt-get install bubblewrap")
 #: The only error texts a hidden row can carry (worker text never reaches a row).
 ERRORS = {
     "timeout": "timeout: exceeded the run's --timeout",
@@ -85,90 +91,6 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,63}$")
 _VERSION = re.compile(r"^[A-Za-z0-9._+-]{1,32}$")
 
 
-def require_bwrap() -> str:
-    """The path of ``bwrap``; :class:`~roadbench.bench.worker.SandboxError` with the
-    install hint when it is not on ``PATH``."""
-    from roadbench.bench.worker import SandboxError
-
-    path = shutil.which("bwrap")
-    if path is None:
-        raise SandboxError(INSTALL_HINT)
-    return path
-
-
-def _top_level_roots() -> set[str]:
-    """Import roots of roadbench and of every plugin, found without importing a plugin
-    (``importlib.util.find_spec`` of top-level names; a ``ROADBENCH_PLUGIN_MODULES``
-    module not on ``sys.path`` is looked for in the current directory, as at import)."""
-    import roadbench
-
-    roots = {str(Path(roadbench.__file__).resolve().parent)}
-    names = {ep.module.split(".")[0]
-             for ep in importlib.metadata.entry_points(group="roadbench")}
-    extra = [m.strip().split(".")[0] for m in
-             os.environ.get("ROADBENCH_PLUGIN_MODULES", "").split(",") if m.strip()]
-    for name in [*names, *extra]:
-        try:
-            spec = importlib.util.find_spec(name)
-        except (ImportError, ValueError):
-            spec = None
-        if spec is None:
-            if name in extra:
-                roots.add(os.getcwd())
-            continue
-        locs = list(spec.submodule_search_locations or []) or (
-            [str(Path(spec.origin).parent)] if spec.origin else [])
-        roots.update(str(Path(loc).resolve()) for loc in locs)
-    return roots
-
-
-#: Directories of plugins that only a sandbox imports from (``os.pathsep``-separated; a
-#: submission's installed wheels, ``roadbench evaluate``): bound read-only and put first
-#: on the sandbox's import path, never on the trusted process's.
-SANDBOX_PATH = "ROADBENCH_SANDBOX_PATH"
-
-
-def sandbox_path() -> list[str]:
-    """The absolute directories of :data:`SANDBOX_PATH` that exist."""
-    return [os.path.realpath(e) for e in os.environ.get(SANDBOX_PATH, "").split(os.pathsep)
-            if e and os.path.isdir(e)]
-
-
-def view() -> list[str]:
-    """The host directories a sandbox sees read-only (besides ``/usr`` and the kernel
-    copy): the Python installation and virtual environment, the import roots of roadbench
-    and of the plugins, every absolute ``PYTHONPATH`` entry and the :data:`SANDBOX_PATH`
-    directories; nested ones dropped."""
-    paths = {os.path.realpath(sys.base_prefix), os.path.realpath(sys.prefix),
-             str(Path(sys.prefix).absolute())}
-    paths |= _top_level_roots()
-    paths |= set(sandbox_path())
-    paths |= {os.path.realpath(e) for e in os.environ.get("PYTHONPATH", "").split(
-        os.pathsep) if e and os.path.isdir(e)}
-    paths = {p for p in paths if os.path.isdir(p) and not p.startswith("/usr/")}
-    keep: list[str] = []
-    for p in sorted(paths, key=len):
-        if not any(Path(p).is_relative_to(k) for k in keep):
-            keep.append(p)
-    return sorted(keep)
-
-
-def check_outside_view(paths: dict[str, Path | str | None]) -> None:
-    """:class:`~roadbench.bench.worker.SandboxError` if any of ``paths`` (what: path; the
-    key file, the run directory) lies inside the sandbox's view."""
-    from roadbench.bench.worker import SandboxError
-
-    shown = [Path(p) for p in [*view(), "/usr"]]
-    for what, p in paths.items():
-        if p is None:
-            continue
-        real = Path(os.path.realpath(p))
-        for v in shown:
-            if real.is_relative_to(v):
-                raise SandboxError(f"{what} {p} is inside {v}, which every sandboxed "
-                                   "estimate can read: move it elsewhere")
-
-
 class _Kernels:
     """A private copy of roadbench's compiled numba kernels, laid out as numba's
     ``NUMBA_CACHE_DIR`` locator expects, with the SHA-256 of every file (the server
@@ -183,7 +105,7 @@ class _Kernels:
         # numba.core.caching._CacheLocator.get_suitable_cache_subpath
         sub = f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
         (self.dir / sub).mkdir()
-        for pattern in ("_kernels.*.nb[ic]", "_lane_kernels.*.nb[ic]"):
+        for pattern in _kernels.CACHE_FILES:
             for f in sorted((src / "__pycache__").glob(pattern)):
                 data = f.read_bytes()
                 (self.dir / sub / f.name).write_bytes(data)
@@ -200,7 +122,7 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
     """The sandbox server's whole environment (bwrap ``--clearenv``): no ``ROADBENCH_*``
     but the plugin selection, no key, no host paths but the import path and the view's
     directories under ``/tmp`` (``binds``), which each cell binds again over its own
-    ``/tmp`` (:data:`roadbench.bench.cell.VIEW_ENV`)."""
+    ``/tmp`` (:data:`roadbench.bench.running.cell.VIEW_ENV`)."""
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -223,7 +145,7 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
 
 
 def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
-    from roadbench.bench.worker import sandbox_user
+    from roadbench.bench.running.worker import sandbox_user
 
     user = sandbox_user()  # root: bwrap builds the view as root, then drops (below)
     spaces = ["--unshare-user"] if user is None else []
@@ -255,13 +177,13 @@ def _command(bwrap: str, kernels: _Kernels, info_fd: int) -> list[str]:
     if user is not None:  # the server as the unprivileged user, no capability at all
         cmd += [_setpriv(), f"--reuid={user[0]}", f"--regid={user[1]}", "--clear-groups",
                 "--no-new-privs", "--inh-caps=-all", "--bounding-set=-all", "--"]
-    cmd += [str(exe), "-m", "roadbench.bench.cell"]
+    cmd += [str(exe), "-m", "roadbench.bench.running.cell"]
     return cmd
 
 
 def _setpriv() -> str:
     """util-linux's ``setpriv`` as the sandbox sees it (``/usr`` is in its view)."""
-    from roadbench.bench.worker import SandboxError
+    from roadbench.bench.running.worker import SandboxError
 
     for p in ("/usr/bin/setpriv", "/usr/sbin/setpriv"):
         if os.path.exists(p):
@@ -309,7 +231,7 @@ class _Server:
 
     def _frame(self, timeout: float | None, cap: int) -> bytes | None:
         """The next frame of at most ``cap`` bytes, or None if none within ``timeout``;
-        ``EOFError`` if the server went, :class:`~roadbench.bench.wire.WireError` if a
+        ``EOFError`` if the server went, :class:`~roadbench.bench.running.wire.WireError` if a
         frame breaks the cap (the server is then unusable)."""
         fd = self.proc.stdout.fileno()
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -403,16 +325,16 @@ class DiscoveredEstimator:
     description: str
     origin: str
     source: tuple[str, str] = ("", "")
-    #: what it needs of a scenario (:mod:`roadbench.bench.capabilities`), as reported and
+    #: what it needs of a scenario (:mod:`roadbench.bench.running.capabilities`), as reported and
     #: validated; none when the report was missing or invalid
     requires: Any = None
 
 
 def _requirements(reported: Any) -> Any:
     """A discovery report's ``requires`` as a validated
-    :class:`~roadbench.bench.capabilities.Requirements`: lists of at most 64 known channel
+    :class:`~roadbench.bench.running.capabilities.Requirements`: lists of at most 64 known channel
     names, sensor-grade names and unknown-set sizes; anything else is no declaration."""
-    from roadbench.bench.capabilities import Requirements
+    from roadbench.bench.running.capabilities import Requirements
 
     if not isinstance(reported, dict):
         return Requirements()
@@ -426,44 +348,6 @@ def _requirements(reported: Any) -> Any:
         return Requirements(**{k: tuple(v) for k, v in fields.items()})
     except (TypeError, ValueError):
         return Requirements()
-
-
-def system_binds() -> list[str]:
-    """bwrap arguments showing the host's system directories read-only (``/bin``, ``/lib``
-    ... as binds, or as the symlinks they are) and the few ``/etc`` files a Python needs."""
-    cmd: list[str] = []
-    for d in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
-        if os.path.islink(d):
-            cmd += ["--symlink", os.readlink(d), d]
-        elif os.path.isdir(d):
-            cmd += ["--ro-bind", d, d]
-    for f in ("/etc/ld.so.cache", "/etc/localtime", "/etc/passwd", "/etc/group"):
-        cmd += ["--ro-bind-try", f, f]
-    return cmd
-
-
-def plugin_sources() -> list[tuple[str, str]]:
-    """Every plugin a run may load, without importing one: the ``roadbench`` entry points
-    (``DISTRIBUTION:NAME`` from distribution metadata, this environment's and the
-    :data:`SANDBOX_PATH` directories', filtered by ``ROADBENCH_PLUGINS`` as at load) and the
-    ``ROADBENCH_PLUGIN_MODULES``, as ``(kind, name)``."""
-    from roadbench.bench.plugins import _allowed, _canonical_dist
-
-    wanted = os.environ.get("ROADBENCH_PLUGINS")
-    allow = None if wanted is None else {w.strip() for w in wanted.split(",") if w.strip()}
-    points = list(importlib.metadata.entry_points(group="roadbench"))
-    for dist in importlib.metadata.distributions(path=sandbox_path()):  # metadata only
-        points += [ep for ep in dist.entry_points if ep.group == "roadbench"]
-    out = []
-    for ep in points:
-        if allow is not None and not _allowed(ep, allow):
-            continue
-        dist = getattr(ep, "dist", None)  # qualified, so a cell loads this one entry point
-        name = ep.name if dist is None else f"{_canonical_dist(dist.metadata['Name'])}:{ep.name}"
-        out.append(("entry_point", name))
-    out += [("module", m.strip()) for m in os.environ.get("ROADBENCH_PLUGIN_MODULES", ""
-                                                          ).split(",") if m.strip()]
-    return list(dict.fromkeys(out))
 
 
 class Sandbox:
@@ -494,8 +378,9 @@ class Sandbox:
         each in a sandboxed cell that imported that plugin alone (this process never
         does): validated names, versions, descriptions. A plugin whose listing fails lists
         nothing; a name two plugins claim raises
-        :class:`~roadbench.bench.worker.SandboxError`, as does a server that cannot start."""
-        from roadbench.bench.worker import SandboxError
+        :class:`~roadbench.bench.running.worker.SandboxError`, as does a server that cannot
+        start."""
+        from roadbench.bench.running.worker import SandboxError
 
         found: dict[str, DiscoveredEstimator] = {}
         try:
@@ -547,9 +432,9 @@ class Sandbox:
                  stop: threading.Event | None = None,
                  online_chunk: int | None = None) -> WorkerResult:
         """Run ``estimator`` on ``task`` in a fresh cell of this thread's server: a
-        :class:`~roadbench.bench.worker.WorkerResult` whose times this process measured
+        :class:`~roadbench.bench.running.worker.WorkerResult` whose times this process measured
         and whose error is one of :data:`ERRORS`."""
-        from roadbench.bench.worker import WorkerResult
+        from roadbench.bench.running.worker import WorkerResult
 
         if stop is not None and stop.is_set():
             return WorkerResult("interrupted", error="interrupted before it started")

@@ -3,24 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from roadbench.bench.anchors import (
-    LOWER,
-    ORACLE,
-    UPPER,
-    anchor_problems,
-    upper_anchor,
-)
-from roadbench.bench.axes import axes_of, axis_breakdown
-from roadbench.bench.capabilities import NOT_APPLICABLE, split_not_applicable
-from roadbench.bench.evaluations import hidden_notes, redact, split
-from roadbench.bench.scoring import SCORE_COLUMNS
-from roadbench.bench.statistics import (
+from roadbench.bench.reporting.axes import axes_of, axis_breakdown
+from roadbench.bench.reporting.check import CheckReport, check
+from roadbench.bench.reporting.evaluations import hidden_notes, redact, split
+from roadbench.bench.reporting.statistics import (
     ALPHA,
     MARGIN,
     N_BOOT,
@@ -35,7 +27,16 @@ from roadbench.bench.statistics import (
     shared_ranks,
     smallest_p,
 )
-from roadbench.bench.store import RESULTS_FILE, ResultsStore
+from roadbench.bench.running.anchors import (
+    LOWER,
+    ORACLE,
+    UPPER,
+    anchor_problems,
+    upper_anchor,
+)
+from roadbench.bench.running.capabilities import NOT_APPLICABLE, split_not_applicable
+from roadbench.bench.running.scoring import SCORE_COLUMNS
+from roadbench.bench.running.store import RESULTS_FILE, ResultsStore
 
 __all__ = [
     "load_results",
@@ -82,7 +83,7 @@ def load_results(path: str | Path, secret=None) -> pd.DataFrame:
     ``roadbench leaderboard --format csv``; one row per place on the board (the newest
     computation of it, :func:`newest_per_place`), DESIGN.md columns first.
     Hidden rows of a run directory are read only if they verify under ``secret``
-    (:class:`~roadbench.bench.store.UnverifiedRowsError` otherwise)."""
+    (:class:`~roadbench.bench.running.store.UnverifiedRowsError` otherwise)."""
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{path}: no such run directory or results file")
@@ -160,7 +161,7 @@ def _boot_score(idx: np.ndarray, est: np.ndarray, naive: np.ndarray, ref: np.nda
 def comparisons(df: pd.DataFrame, margin: float = MARGIN) -> list[PairedTest]:
     """Paired Wilcoxon tests of nRMSE between every two estimators of ``df`` over the
     scenarios both ran (failures count as worse than any success; ties within ``margin``),
-    Holm-corrected over all pairs (:func:`roadbench.bench.statistics.pairwise`)."""
+    Holm-corrected over all pairs (:func:`roadbench.bench.reporting.statistics.pairwise`)."""
     errors, present = error_matrix(df, "nrmse")
     return pairwise(errors, present, margin)
 
@@ -177,7 +178,7 @@ def summary(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED,
     subset cannot rank above one run on the whole suite. The rank is shared: walking down
     the positions, an estimator takes the rank of the group leader above it unless their
     paired test (``tests``, default :func:`comparisons`) is significant
-    (:func:`roadbench.bench.statistics.shared_ranks`); ``p_above`` is the Holm-adjusted
+    (:func:`roadbench.bench.reporting.statistics.shared_ranks`); ``p_above`` is the Holm-adjusted
     p-value against the competitor just above. Each headline figure ``F`` (median nRMSE,
     RMSE (m), parameter error (%), IRI error (%), score) has a 95 % bootstrap interval
     ``F_lo``, ``F_hi`` over scenarios and over seeds within a condition (``n_boot``
@@ -315,7 +316,7 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
 
 
 def _no_ranks_note(tests: list[PairedTest]) -> str:
-    """Why a board shows no ranks (:func:`~roadbench.bench.statistics.can_separate`)."""
+    """Why a board shows no ranks (:func:`~roadbench.bench.reporting.statistics.can_separate`)."""
     n = max(t.n for t in tests)
     m = sum(bool(np.isfinite(t.p)) for t in tests)
     p = smallest_p(n)
@@ -328,7 +329,7 @@ def _no_ranks_note(tests: list[PairedTest]) -> str:
 def _with_board_columns(b: Board) -> pd.DataFrame:
     """The rows with ``ROW_EXTRA_COLUMNS`` and the estimator's ``BOARD_COLUMNS`` appended
     (every original column kept, in order)."""
-    from roadbench.bench.profiles import error_ratios
+    from roadbench.bench.reporting.profiles import error_ratios
 
     df = b.df.copy()
     df["condition"] = df["scenario"].map(condition_of)
@@ -347,7 +348,7 @@ def _with_board_columns(b: Board) -> pd.DataFrame:
 
 
 def _figures(b: Board) -> list:
-    from roadbench.bench.figures import figures
+    from roadbench.bench.reporting.figures import figures
 
     if b.df.empty:
         return []
@@ -369,7 +370,7 @@ def _descriptions(names: list[str]) -> dict[str, str]:
                    "vehicle, pavement, the road class's spectrum as the prior, the true "
                    "noise statistics): what a perfect estimator could know"}
     try:
-        from roadbench.bench.plugins import estimators
+        from roadbench.bench.running.plugins import estimators
 
         reg = estimators()
     except Exception:  # noqa: BLE001 - a broken plugin must not take the page down
@@ -391,7 +392,7 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         raise ValueError(f"unknown format {fmt!r}; expected md, csv, html or text")
     if fmt == "text":
         return render_text(df)
-    from roadbench.bench.online import render_online_track, split_tracks
+    from roadbench.bench.running.online import render_online_track, split_tracks
 
     online_section = ""
     if fmt != "csv":  # the online track has its own section; the CSV keeps every row
@@ -399,8 +400,8 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         online_section = render_online_track(full, "md")
         online_section = ("\n" + online_section) if online_section else ""
     public, hidden = split(df)
-    if len(hidden):  # a hidden run: aggregates only (roadbench.bench.season)
-        from roadbench.bench.season import season_csv, season_html, season_md
+    if len(hidden):  # a hidden run: aggregates only (roadbench.bench.reporting.season)
+        from roadbench.bench.reporting.season import season_csv, season_html, season_md
 
         b = board(redact(hidden))
         notes = hidden_notes(hidden, public) + b.notes
@@ -413,11 +414,11 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         na = df[df["status"] == NOT_APPLICABLE] if "status" in df else df.iloc[:0]
         return pd.concat([_with_board_columns(b), na], ignore_index=True).to_csv(index=False)
     if fmt == "md":
-        from roadbench.bench.markdown import leaderboard_md
+        from roadbench.bench.reporting.markdown import leaderboard_md
 
         tables = {by: breakdown(b.df, by) for by in axes_of(b.df)}
         return leaderboard_md(b, tables, NAIVE, upper_anchor(b.df)) + online_section
-    from roadbench.bench.page import html_page, saved_estimates
+    from roadbench.bench.reporting.page import html_page, saved_estimates
 
     tables = {by: axis_breakdown(b.df, by) for by in axes_of(b.df)}
     names = b.summary["estimator"].tolist() if len(b.summary) else []
@@ -432,12 +433,12 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
 
 def render_text(df: pd.DataFrame, wide: bool = False) -> str:
     """The board of the rows ``df`` for a terminal
-    (:func:`roadbench.bench.terminal.leaderboard_text`: at most 120 columns unless
+    (:func:`roadbench.bench.reporting.terminal.leaderboard_text`: at most 120 columns unless
     ``wide``), then the online track's section when ``df`` has one; the rows
     of a hidden run get their Markdown board (``render(df, "md")``)."""
-    from roadbench.bench.markdown import environments
-    from roadbench.bench.online import online_summary, split_tracks
-    from roadbench.bench.terminal import leaderboard_text, online_text
+    from roadbench.bench.reporting.markdown import environments
+    from roadbench.bench.reporting.terminal import leaderboard_text, online_text
+    from roadbench.bench.running.online import online_summary, split_tracks
 
     offline, online = split_tracks(df)
     if len(split(offline)[1]):
@@ -456,7 +457,7 @@ def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None 
     ``directory`` (the page links ``paper/README.md`` when ``directory`` or its parent has
     one). With
     rows of a hidden run in ``df`` the page and summary are the hidden run's (redacted,
-    ``roadbench.bench.evaluations``), the public rows' figures beside them; ``hidden.csv``
+    ``roadbench.bench.reporting.evaluations``), the public rows' figures beside them; ``hidden.csv``
     holds the redacted hidden rows and ``baseline.csv`` the public ones (what CI checks a
     public run against). Returns the paths written."""
     directory = Path(directory)
@@ -489,79 +490,3 @@ def publish(df: pd.DataFrame, directory: str | Path, run_dir: str | Path | None 
         p.write_bytes(fig.png)
         out.append(p)
     return out
-
-
-@dataclass
-class CheckReport:
-    """Outcome of :func:`check`: regressions (fail the check), estimators of the run with
-    no baseline row (``new``: fail it unless allowed), notes (timing, versions)."""
-
-    regressions: pd.DataFrame
-    compared: int
-    notes: list[str]
-    new: list[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        """No regression (new estimators are judged by the caller: ``--allow-new``)."""
-        return self.regressions.empty
-
-    def text(self) -> str:
-        lines = [f"compared {self.compared} (estimator, scenario) pairs"]
-        if self.ok:
-            lines.append("no accuracy regression on the pairs compared")
-        else:
-            lines.append(f"{len(self.regressions)} regression(s):")
-            lines.append(self.regressions.to_string(index=False))
-        for name in self.new:
-            lines.append(f"new: {name} has no row in the baseline (not compared)")
-        lines += self.notes
-        return "\n".join(lines)
-
-
-def check(current: pd.DataFrame, baseline: pd.DataFrame, tolerance: float = 0.10,
-          param_tolerance_pp: float = 1.0) -> CheckReport:
-    """Compare a run with the committed baseline on the (estimator, scenario) pairs both
-    contain. A regression: an ``ok`` baseline row that now failed; ``rmse_m`` above
-    baseline × (1 + ``tolerance``); ``param_error_pct`` above baseline by more than
-    ``max(param_tolerance_pp, tolerance × baseline)`` points. Timing is reported only.
-    Estimators of ``current`` with no row at all in ``baseline`` are listed in ``new``."""
-    from roadbench.bench.online import split_tracks
-
-    current, baseline = split_tracks(current)[0], split_tracks(baseline)[0]  # offline only
-    key = ["estimator", "scenario", "key_fingerprint"]  # hidden rows only meet hidden rows
-    current, baseline = (d.assign(key_fingerprint=d.get("key_fingerprint", pd.Series(
-        "", index=d.index)).astype(object).fillna("").astype(str)) for d in (current, baseline))
-    merged = current.merge(baseline, on=key, suffixes=("", "_base"))
-    regs = []
-    notes: list[str] = []
-    for _, r in merged.iterrows():
-        if r["status_base"] != "ok":
-            continue
-        if r["status"] != "ok":
-            regs.append({**{k: r[k] for k in key}, "metric": "status",
-                         "baseline": "ok", "now": f"{r['status']}: {r['error']}"[:80]})
-            continue
-        b, n = float(r["rmse_m_base"]), float(r["rmse_m"])
-        if n > b * (1 + tolerance) + 1e-12:
-            regs.append({**{k: r[k] for k in key}, "metric": "rmse_m",
-                         "baseline": f"{b:.4g}", "now": f"{n:.4g} (+{100 * (n / b - 1):.1f} %)"})
-        pb, pn = float(r["param_error_pct_base"]), float(r["param_error_pct"])
-        if np.isfinite(pb) and np.isfinite(pn) and pn > pb + max(param_tolerance_pp,
-                                                                   tolerance * pb):
-            regs.append({**{k: r[k] for k in key}, "metric": "param_error_pct",
-                         "baseline": f"{pb:.3g}", "now": f"{pn:.3g}"})
-    if len(merged):
-        versions = merged[merged["version"].astype(str) != merged["version_base"].astype(str)]
-        for name in sorted(versions["estimator"].unique()):
-            notes.append(f"note: {name} version differs from the baseline's")
-        w, wb = (pd.to_numeric(merged[c], errors="coerce") for c in ("wall_s", "wall_s_base"))
-        for name, g in merged.assign(w=w, wb=wb).groupby("estimator"):
-            if g["wb"].median() > 0:
-                notes.append(f"timing (not gated): {name} median wall {g['w'].median():.3g} s"
-                             f" vs baseline {g['wb'].median():.3g} s")
-    regressions = pd.DataFrame(regs, columns=["estimator", "scenario", "metric", "baseline",
-                                              "now"])
-    new = sorted(set(current["estimator"].astype(str)) - set(baseline["estimator"].astype(str))
-                 ) if len(current) else []
-    return CheckReport(regressions, len(merged), notes, new)
