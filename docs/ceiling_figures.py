@@ -20,11 +20,12 @@ import sys
 import numpy as np
 import pandas as pd
 
+from roadbench.bench.reporting.leaderboard import newest_per_place
 from roadbench.bench.running.store import ResultsStore
 
 
 def _ok(run_dir: str) -> pd.DataFrame:
-    df = ResultsStore(run_dir).frame()
+    df = newest_per_place(ResultsStore(run_dir).frame())  # the board's row of each place
     df = df[df["status"] == "ok"]
     if "key_fingerprint" in df:
         df = df[df["key_fingerprint"].fillna("") == ""]  # public rows only

@@ -18,6 +18,7 @@ import sys
 import numpy as np
 import pandas as pd
 
+from roadbench.bench.reporting.leaderboard import newest_per_place
 from roadbench.bench.running.store import ResultsStore
 from roadbench.scenarios.scenario import Scenario
 
@@ -25,7 +26,7 @@ AXES = ("road_class", "speed", "noise_pct", "vehicle", "sensor")
 
 
 def frame(run_dir: str) -> pd.DataFrame:
-    df = ResultsStore(run_dir).frame()
+    df = newest_per_place(ResultsStore(run_dir).frame())  # the board's row of each place
     df = df[df["status"] == "ok"].copy()
     sc = [Scenario.parse(s) for s in df["scenario"]]
     for ax in AXES + ("seed",):

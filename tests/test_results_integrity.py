@@ -345,9 +345,12 @@ def test_committed_rows_reproduce(board, scenario, optimiser, tmp_path):
     import reproducibility as rep
 
     from roadbench._environment import parse
+    from roadbench.bench.reporting.leaderboard import newest_per_place
     from roadbench.bench.running.plugins import get_estimator
 
-    committed = ResultsStore(ROOT / board).frame().set_index(["estimator", "scenario"])
+    # the board's row of each place (a store resumed after a code change holds both)
+    committed = newest_per_place(ResultsStore(ROOT / board).frame()
+                                 ).set_index(["estimator", "scenario"])
     names = ["mve-nominal", "ekf-augmented"] + ([optimiser] if optimiser else [])
     # a row of an older version of an estimator is that version's: re-running the current
     # one gives a new row, not the old one (ekf-augmented version 1's rows are reproduced
