@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
+import functools
 import gc
 import hashlib
 import json
@@ -32,6 +34,7 @@ import os
 import resource
 import select
 import signal
+import struct
 import sys
 from pathlib import Path
 
@@ -51,6 +54,7 @@ _DEBUG = "ROADBENCH_SANDBOX_DEBUG"  # roadbench.bench.sandbox.DEBUG
 #: cell's own ``/tmp`` (a plugin or an environment that lives under ``/tmp``).
 VIEW_ENV = "ROADBENCH_SANDBOX_VIEW"
 _libc = ctypes.CDLL(None, use_errno=True)
+
 
 
 def _check(rc: int, what: str) -> None:
@@ -127,8 +131,9 @@ def _preload() -> None:
 
 # ------------------------------------------------------------------------ the estimate
 def _confine(limits: dict) -> None:
-    """In the estimate (pid 1 of its namespaces): private mounts, rlimits, no caps."""
-    _check(_libc.prctl(1, int(signal.SIGKILL), 0, 0, 0), "PR_SET_PDEATHSIG")
+    """In the estimate (pid 1 of its namespaces): private mounts, rlimits, no caps. (It
+    dies with the server: the server is pid 1 of the sandbox's pid namespace, and when a
+    namespace's init ends the kernel kills every process in it, nested ones included.)"""
     _mount("none", "/", "", MS_REC | MS_PRIVATE, "")
     tmp = int(limits.get("tmpfs_bytes", 256 << 20))
     keep = [(p, _open_tree(p)) for p in json.loads(os.environ.get(VIEW_ENV) or "[]")
@@ -157,13 +162,20 @@ def _confine(limits: dict) -> None:
     os.chdir("/tmp")
 
 
+def _load(source: list) -> None:
+    """Import the plugin ``source`` (``[kind, name]``) alone and register its estimators:
+    no other plugin's code runs in this cell."""
+    kind, name = source
+    os.environ["ROADBENCH_PLUGINS"] = name if kind == "entry_point" else "none"
+    os.environ["ROADBENCH_PLUGIN_MODULES"] = name if kind == "module" else ""
+    from roadbench.bench.plugins import estimators
+
+    estimators()
+
+
 def _estimate(request: dict, arrays: dict) -> bytes:
     """Run the request's estimator on its task: the answer payload (or a category)."""
     from roadbench.bench.estimator import Estimate
-
-    kind, name = request["source"]  # this plugin alone: no other plugin's code runs here
-    os.environ["ROADBENCH_PLUGINS"] = name if kind == "entry_point" else "none"
-    os.environ["ROADBENCH_PLUGIN_MODULES"] = name if kind == "module" else ""
     from roadbench.bench.plugins import estimators, get_estimator, load_errors
 
     if request["op"] == "discover":
@@ -182,7 +194,7 @@ def _estimate(request: dict, arrays: dict) -> bytes:
                  for i in estimators().values()]
         return wire.pack({"status": "ok", "estimators": found,
                           "errors": len(load_errors())})
-    task = request["task"]  # decoded by the server before the fork
+    task = wire.decode_task(request, arrays)
     est = get_estimator(request["estimator"]).cls(**request.get("options", {}))
     if request.get("online_chunk"):
         from roadbench.bench.online import causal_estimate
@@ -195,39 +207,69 @@ def _estimate(request: dict, arrays: dict) -> bytes:
     return wire.encode_answer(out.profile, out.parameters, out.states)
 
 
-def _run_estimate(request: dict, arrays: dict, answer_fd: int) -> None:
-    """pid 1 of the cell's namespaces: confine, estimate, write the answer, exit."""
-    category = "setup"
+def _error(exc: BaseException, category: str) -> bytes:
+    """The answer of a failed estimate: a fixed category, never the exception's text."""
+    if isinstance(exc, MemoryError):
+        category = "memory"
+    elif isinstance(exc, SystemExit):
+        category = "exit"
+    elif os.environ.get(_DEBUG):
+        import traceback
+
+        traceback.print_exception(exc)
+    return wire.pack({"status": "error", "category": category})
+
+
+def _run_estimate(source: list, limits: dict, task_fd: int, answer_fd: int) -> None:
+    """pid 1 of the cell's namespaces: confine, import the plugin, *then* read the task
+    (the request frame) from ``task_fd``, estimate, write the answer to ``answer_fd``,
+    exit. Before its task arrives this process has nothing of it to see."""
+    category, payload = "setup", None
     try:
-        _confine(request.get("limits", {}))
+        _confine(limits)
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1) if os.environ.get(_DEBUG) else (0, 1, 2):
             os.dup2(null, fd)
-        os.closerange(3, answer_fd)
-        os.closerange(answer_fd + 1, 1 << 16)
+        _close_all_but(task_fd, answer_fd)
         category = "exception"
-        payload = _estimate(request, arrays)
-    except MemoryError:
-        payload = wire.pack({"status": "error", "category": "memory"})
-    except SystemExit:
-        payload = wire.pack({"status": "error", "category": "exit"})
-    except BaseException:  # noqa: BLE001 - a category, never the text
-        if os.environ.get(_DEBUG):
-            import traceback
-
-            traceback.print_exc()
-        payload = wire.pack({"status": "error", "category": category})
+        _load(source)
+    except BaseException as exc:  # noqa: BLE001 - a category, never the text
+        payload = _error(exc, category)
+    try:
+        request = wire.read_frame(task_fd, _REQUEST_CAP)
+    except BaseException:  # noqa: BLE001 - the server went or killed the request
+        os._exit(0)
+    os.close(task_fd)
+    if payload is None:
+        try:
+            payload = _estimate(*wire.unpack(request, _REQUEST_CAP))
+        except BaseException as exc:  # noqa: BLE001
+            payload = _error(exc, "exception")
+    del request
     with contextlib.suppress(OSError):
-        data = memoryview(payload)  # raw: the cell's first process reads to the end
+        data = memoryview(payload)  # raw: the server reads to the end
         while data:
             data = data[os.write(answer_fd, data):]
+        os.close(answer_fd)
     os._exit(0)
 
 
-def _run_cell(request: dict, arrays: dict, proto_out: int, ctl_w: int, cap: int) -> None:
-    """The cell's first process: namespaces, fork the estimate, forward its answer."""
+def _close_all_but(*keep: int) -> None:
+    """Close every descriptor above stderr but ``keep``."""
+    low = 3
+    for fd in sorted(keep):
+        os.closerange(low, fd)
+        low = fd + 1
+    os.closerange(low, 1 << 16)
+
+
+def _run_cell(source: list, limits: dict, task_fd: int, answer_fd: int, ctl_w: int
+              ) -> None:
+    """The cell's first process: new namespaces, fork the estimate (pid 1 in them),
+    report its pid on ``ctl_w`` and exit (the estimate is then the server's child)."""
     code = 1
     try:
+        _close_all_but(task_fd, answer_fd, ctl_w)
         uid, gid = os.getuid(), os.getgid()
         _check(_libc.unshare(CLONE_NEWUSER | CLONE_NEWNS | CLONE_NEWPID | CLONE_NEWIPC
                              | CLONE_NEWNET | CLONE_NEWUTS), "unshare")
@@ -236,37 +278,56 @@ def _run_cell(request: dict, arrays: dict, proto_out: int, ctl_w: int, cap: int)
         Path("/proc/self/uid_map").write_text(f"0 {uid} 1\n")
         Path("/proc/self/gid_map").write_text(f"0 {gid} 1\n")
         _check(_libc.prctl(4, 0, 0, 0, 0), "PR_SET_DUMPABLE")
-        ans_r, ans_w = os.pipe()
+        os.setsid()  # a session of its own, as a public run's forked estimate has
         pid = os.fork()
         if pid == 0:
-            os.close(ans_r)
-            os.close(proto_out)
             os.close(ctl_w)
-            _run_estimate(request, arrays, ans_w)
-        os.close(ans_w)
+            _run_estimate(source, limits, task_fd, answer_fd)
         os.write(ctl_w, f"{pid}\n".encode())
-        os.close(ctl_w)
-        data, kind = bytearray(), b"N"
-        while True:
-            chunk = os.read(ans_r, 1 << 20)
-            if not chunk:
-                break
-            data += chunk
-            if len(data) > cap:
-                kind = b"O"  # oversized: stop reading, end the estimate
-                os.kill(pid, signal.SIGKILL)
-                data = bytearray()
-                break
-        os.waitpid(pid, 0)
-        if kind != b"O" and data:
-            kind = b"A"
-        wire.write_frame(proto_out, kind + bytes(data))
         code = 0
     except BaseException as exc:
         if os.environ.get(_DEBUG):
             os.write(2, f"cell: {exc!r}\n".encode())
     finally:
         os._exit(code)
+
+
+class _Cell:
+    """One estimate's cell, forked for a plugin ``source`` and ``limits`` and then
+    preparing itself (namespaces, mounts, rlimits, the plugin's import) until its one
+    request arrives on its task pipe; the server owns the pipes' other ends."""
+
+    def __init__(self, source: list, limits: dict) -> None:
+        task_r, self.task_w = os.pipe()
+        self.answer_r, answer_w = os.pipe()
+        ctl_r, ctl_w = os.pipe()
+        with contextlib.suppress(OSError):  # the whole task in one write, if it fits
+            fcntl.fcntl(self.task_w, fcntl.F_SETPIPE_SZ, 1 << 20)
+        sys.stdout.flush()
+        pid = os.fork()
+        if pid == 0:
+            _run_cell(source, limits, task_r, answer_w, ctl_w)
+        for fd in (task_r, answer_w, ctl_w):
+            os.close(fd)
+        self.first, self.ctl_r = pid, ctl_r
+        self.pid: int | None = None
+
+    def settle(self) -> None:
+        """Learn the estimate's pid and reap the first process (after which the estimate
+        is this server's child): the pid stays the estimate's until this server reaps it."""
+        buf = b""
+        with contextlib.suppress(OSError):
+            while chunk := os.read(self.ctl_r, 64):
+                buf += chunk
+        os.close(self.ctl_r)
+        os.waitpid(self.first, 0)
+        with contextlib.suppress(ValueError):
+            self.pid = int(buf.strip() or b"x")
+
+    def close(self) -> None:
+        for fd in (self.task_w, self.answer_r):
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
 
 def _serve() -> None:
@@ -276,11 +337,13 @@ def _serve() -> None:
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 0)
     os.dup2(null, 1)
+    _check(_libc.prctl(36, 1, 0, 0, 0), "PR_SET_CHILD_SUBREAPER")  # estimates come here
     _verify_kernels()
     _preload()
     make_undumpable()
     gc.freeze()  # what is loaded stays shared: a cell's collections touch none of it
     wire.write_frame(proto_out, b"R")
+    ready: dict[str, _Cell] = {}  # the next estimate's cell, by plugin and limits
     while True:
         try:
             payload = wire.read_frame(proto_in, _REQUEST_CAP)
@@ -288,67 +351,120 @@ def _serve() -> None:
             return
         if payload == b"K":  # a kill that arrived after its cell had ended
             continue
-        request, arrays = wire.unpack(payload, _REQUEST_CAP)
-        if request.get("op") == "estimate":  # here, not in the cell: no plugin ran here
-            request["task"] = wire.decode_task(request, arrays)
-            arrays = {}
+        request = _header(payload)
+        source = list(request.get("source") or ["module", ""])
+        limits = dict(request.get("limits") or {})
         cap = int(request.get("answer_cap", wire.HEADER_CAP))
-        ctl_r, ctl_w = os.pipe()
-        sys.stdout.flush()
-        pid = os.fork()
-        if pid == 0:
-            os.close(proto_in)
-            os.close(ctl_r)
-            _run_cell(request, arrays, proto_out, ctl_w, cap)
-        os.close(ctl_w)
-        del request, arrays, payload
-        code = _wait_cell(pid, proto_in, ctl_r)
+        key = json.dumps([source, limits], sort_keys=True)
+        estimate = request.get("op") == "estimate"
+        del request
+        cell = ready.pop(key, None) if estimate else None
+        if cell is None:
+            cell = _Cell(source, limits)
+        prepare = functools.partial(_prepare, ready, key, source, limits, estimate)
+        code, answer = _run(cell, payload, cap, proto_in, prepare)
+        del payload
+        wire.write_frame(proto_out, answer)
         wire.write_frame(proto_out, b"X" + json.dumps({"code": code}).encode())
 
 
-def _wait_cell(pid: int, proto_in: int, ctl_r: int) -> int:
-    """Wait for the cell ``pid``; a ``K`` frame on stdin kills it (the trusted side's
-    timeout or Ctrl-C). Returns its exit code (negative: the signal)."""
-    pidfd = os.pidfd_open(pid)
-    estimate_pid, buf = None, b""
-    watch = [pidfd, proto_in, ctl_r]
+#: At most this many prepared cells per server (one per plugin and limits).
+_READY_MAX = 16
+
+
+def _prepare(ready: dict[str, _Cell], key: str, source: list, limits: dict,
+             estimate: bool) -> None:
+    """Start the next estimate's cell for ``source`` and ``limits`` (estimates only: a
+    discovery is once per plugin), unless one is ready or the server holds its most."""
+    if estimate and key not in ready and len(ready) < _READY_MAX:
+        ready[key] = _Cell(source, limits)
+
+
+def _header(payload: bytes) -> dict:
+    """The JSON header of a request payload (the arrays are the estimate's to read)."""
+    try:
+        (n,) = struct.unpack(">I", payload[:4])
+        header = json.loads(payload[4:4 + n])
+    except (struct.error, ValueError):
+        return {}
+    return header if isinstance(header, dict) else {}
+
+
+def _run(cell: _Cell, payload: bytes, cap: int, proto_in: int, prepare) -> tuple[int, bytes]:
+    """Hand ``payload`` to ``cell``, then (the task written) ``prepare()`` the next cell
+    while this estimate runs; read the answer (at most ``cap`` bytes) until the estimate
+    has ended. A ``K`` frame on stdin (the trusted side's timeout or Ctrl-C) or an answer
+    over its cap kills the estimate. ``(exit code, answer frame)``: the frame is ``A`` and
+    the answer, ``O`` (oversized) or ``N`` (none)."""
+    cell.settle()
+    if cell.pid is None:
+        cell.close()
+        prepare()
+        return 1, b"N"
+    try:
+        pidfd = os.pidfd_open(cell.pid)
+    except OSError:  # not this server's child: nothing to wait for
+        cell.close()
+        prepare()
+        return 1, b"N"
+    frame = memoryview(struct.pack(">Q", len(payload)) + payload)
+    os.set_blocking(cell.task_w, False)
+    data, kind, prepared = bytearray(), b"N", False
+    reading = writing = listening = True
+
+    def kill() -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(cell.pid, signal.SIGKILL)
+
     try:
         while True:
-            ready, _, _ = select.select(watch, [], [])
-            if ctl_r in ready:
-                chunk = os.read(ctl_r, 64)
-                buf += chunk
+            ready, writable, _ = select.select(
+                [pidfd, *([proto_in] if listening else []),
+                 *([cell.answer_r] if reading else [])],
+                [cell.task_w] if writing else [], [])
+            if writable:
+                try:
+                    frame = frame[os.write(cell.task_w, frame[:1 << 20]):]
+                except BlockingIOError:
+                    pass
+                except OSError:  # the estimate is gone
+                    frame = frame[:0]
+                if not frame:
+                    writing = False
+                    os.close(cell.task_w)
+                    cell.task_w = -1
+            if not writing and not prepared:
+                prepared = True
+                prepare()
+            if cell.answer_r in ready and reading:
+                chunk = os.read(cell.answer_r, 1 << 20)
+                data += chunk
                 if not chunk:
-                    watch.remove(ctl_r)
-                    with contextlib.suppress(ValueError):
-                        estimate_pid = int(buf.strip() or b"x")
-            if proto_in in ready:
+                    reading = False
+                elif len(data) > cap:
+                    kind, data, reading = b"O", bytearray(), False  # oversized: end it
+                    kill()
+            if listening and proto_in in ready:
                 try:
                     wire.read_frame(proto_in, 16)  # K: kill
                 except (EOFError, wire.WireError):
-                    watch.remove(proto_in)
-                for p in (estimate_pid, pid):
-                    if p:
-                        with contextlib.suppress(ProcessLookupError, PermissionError):
-                            os.kill(p, signal.SIGKILL)
-            if pidfd in ready:
-                _, status = os.waitpid(pid, 0)
-                code = os.waitstatus_to_exitcode(status)
-                if code != 0 and estimate_pid:  # the cell died first: its estimate too
-                    with contextlib.suppress(ProcessLookupError, PermissionError):
-                        os.kill(estimate_pid, signal.SIGKILL)
-                _reap()
-                return code
+                    listening = False  # the trusted side went: end the estimate, exit
+                kill()
+            if pidfd in ready:  # its namespace's processes are gone with it
+                while reading and (chunk := os.read(cell.answer_r, 1 << 20)):
+                    data += chunk
+                    if len(data) > cap:
+                        kind, data = b"O", bytearray()
+                        break
+                _, status = os.waitpid(cell.pid, 0)
+                if kind != b"O" and data:
+                    kind = b"A"
+                if not prepared:
+                    prepare()
+                return os.waitstatus_to_exitcode(status), kind + bytes(data)
     finally:
         os.close(pidfd)
-        os.close(ctl_r)
-
-
-def _reap() -> None:
-    """Reap any orphan reparented to the server (pid 1 of the sandbox)."""
-    with contextlib.suppress(ChildProcessError):
-        while os.waitpid(-1, os.WNOHANG)[0]:
-            pass
+        cell.close()
 
 
 if __name__ == "__main__":
