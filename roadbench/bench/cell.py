@@ -31,6 +31,7 @@ import gc
 import hashlib
 import json
 import os
+import platform
 import resource
 import select
 import signal
@@ -46,6 +47,10 @@ MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REC, MS_PRIVATE = 2, 4, 8, 1 << 14, 1 << 18
 # open_tree(2), move_mount(2): x86_64 and aarch64 share these numbers (asm-generic)
 _SYS_OPEN_TREE, _SYS_MOVE_MOUNT, _AT_FDCWD, _AT_RECURSIVE = 428, 429, -100, 0x8000
 _OPEN_TREE_CLONE, _OPEN_TREE_CLOEXEC, _MOVE_MOUNT_F_EMPTY_PATH = 1, 0o2000000, 4
+#: clone(2): one call makes the estimate, pid 1 of its new namespaces
+_SYS_CLONE = {"x86_64": 56, "aarch64": 220}.get(platform.machine())
+_CELL_SPACES = (CLONE_NEWUSER | CLONE_NEWNS | CLONE_NEWPID | CLONE_NEWIPC | CLONE_NEWNET
+                | CLONE_NEWUTS)
 #: Fixed categories a cell may report for a failed estimate (never free text).
 CATEGORIES = ("exception", "memory", "exit", "setup")
 _REQUEST_CAP = 1 << 31
@@ -263,66 +268,91 @@ def _close_all_but(*keep: int) -> None:
     os.closerange(low, 1 << 16)
 
 
-def _run_cell(source: list, limits: dict, task_fd: int, answer_fd: int, ctl_w: int
-              ) -> None:
-    """The cell's first process: new namespaces, fork the estimate (pid 1 in them),
-    report its pid on ``ctl_w`` and exit (the estimate is then the server's child)."""
-    code = 1
+def _spawn() -> int:
+    """Make the estimate's process, in new user, mount, pid, IPC, network and UTS
+    namespaces (pid 1 in its own): one ``clone(2)`` where its number is known (x86_64,
+    aarch64), else ``unshare(2)`` in a first child that forks it and exits (the estimate
+    is then this server's child all the same: it is the subreaper). Returns the pid in
+    the parent, 0 in the estimate."""
+    sys.stdout.flush()
+    if _SYS_CLONE is not None:  # no CLONE_VM: a copy of this process, as fork makes
+        pid = _libc.syscall(ctypes.c_long(_SYS_CLONE),
+                            ctypes.c_ulong(_CELL_SPACES | signal.SIGCHLD),
+                            ctypes.c_void_p(0), ctypes.c_void_p(0), ctypes.c_void_p(0),
+                            ctypes.c_void_p(0))
+        _check(0 if pid >= 0 else -1, "clone")
+        if pid == 0:  # what os.fork's child hook would do for the one module that has one
+            random = sys.modules.get("random")
+            if random is not None:
+                random.seed()
+        return pid
+    ctl_r, ctl_w = os.pipe()
+    first = os.fork()
+    if first == 0:
+        code = 1
+        try:
+            os.close(ctl_r)
+            _check(_libc.unshare(_CELL_SPACES), "unshare")
+            pid = os.fork()
+            if pid == 0:
+                os.close(ctl_w)
+                return 0
+            os.write(ctl_w, f"{pid}\n".encode())
+            code = 0
+        finally:
+            if os.getpid() != 1:
+                os._exit(code)
+    os.close(ctl_w)
+    with os.fdopen(ctl_r, "rb") as fh:
+        text = fh.read(64)
+    os.waitpid(first, 0)
     try:
-        _close_all_but(task_fd, answer_fd, ctl_w)
-        uid, gid = os.getuid(), os.getgid()
-        _check(_libc.unshare(CLONE_NEWUSER | CLONE_NEWNS | CLONE_NEWPID | CLONE_NEWIPC
-                             | CLONE_NEWNET | CLONE_NEWUTS), "unshare")
-        _check(_libc.prctl(4, 1, 0, 0, 0), "PR_SET_DUMPABLE")  # our own maps only
-        Path("/proc/self/setgroups").write_text("deny")
-        Path("/proc/self/uid_map").write_text(f"0 {uid} 1\n")
-        Path("/proc/self/gid_map").write_text(f"0 {gid} 1\n")
-        _check(_libc.prctl(4, 0, 0, 0, 0), "PR_SET_DUMPABLE")
-        os.setsid()  # a session of its own, as a public run's forked estimate has
-        pid = os.fork()
-        if pid == 0:
-            os.close(ctl_w)
-            _run_estimate(source, limits, task_fd, answer_fd)
-        os.write(ctl_w, f"{pid}\n".encode())
-        code = 0
-    except BaseException as exc:
-        if os.environ.get(_DEBUG):
-            os.write(2, f"cell: {exc!r}\n".encode())
-    finally:
-        os._exit(code)
+        return int(text.strip())
+    except ValueError:
+        raise OSError("the cell's namespaces could not be made") from None
+
+
+def _map_ids(uid: int, gid: int) -> None:
+    """In the estimate: map its user namespace's root to the server's uid and gid only."""
+    _check(_libc.prctl(4, 1, 0, 0, 0), "PR_SET_DUMPABLE")  # our own maps only
+    Path("/proc/self/setgroups").write_text("deny")
+    Path("/proc/self/uid_map").write_text(f"0 {uid} 1\n")
+    Path("/proc/self/gid_map").write_text(f"0 {gid} 1\n")
+    _check(_libc.prctl(4, 0, 0, 0, 0), "PR_SET_DUMPABLE")
 
 
 class _Cell:
-    """One estimate's cell, forked for a plugin ``source`` and ``limits`` and then
-    preparing itself (namespaces, mounts, rlimits, the plugin's import) until its one
+    """One estimate's cell, made for a plugin ``source`` and ``limits``: its process
+    prepares itself (namespaces, mounts, rlimits, the plugin's import) until its one
     request arrives on its task pipe; the server owns the pipes' other ends."""
 
     def __init__(self, source: list, limits: dict) -> None:
         task_r, self.task_w = os.pipe()
         self.answer_r, answer_w = os.pipe()
-        ctl_r, ctl_w = os.pipe()
         with contextlib.suppress(OSError):  # the whole task in one write, if it fits
             fcntl.fcntl(self.task_w, fcntl.F_SETPIPE_SZ, 1 << 20)
-        sys.stdout.flush()
-        pid = os.fork()
-        if pid == 0:
-            _run_cell(source, limits, task_r, answer_w, ctl_w)
-        for fd in (task_r, answer_w, ctl_w):
-            os.close(fd)
-        self.first, self.ctl_r = pid, ctl_r
+        uid, gid = os.getuid(), os.getgid()
         self.pid: int | None = None
-
-    def settle(self) -> None:
-        """Learn the estimate's pid and reap the first process (after which the estimate
-        is this server's child): the pid stays the estimate's until this server reaps it."""
-        buf = b""
-        with contextlib.suppress(OSError):
-            while chunk := os.read(self.ctl_r, 64):
-                buf += chunk
-        os.close(self.ctl_r)
-        os.waitpid(self.first, 0)
-        with contextlib.suppress(ValueError):
-            self.pid = int(buf.strip() or b"x")
+        try:
+            pid = _spawn()
+        except OSError as exc:
+            if os.environ.get(_DEBUG):
+                os.write(2, f"cell: {exc!r}\n".encode())
+            pid = -1
+        if pid == 0:
+            try:
+                _close_all_but(task_r, answer_w)
+                _map_ids(uid, gid)
+                os.setsid()  # a session of its own, as a public run's forked estimate has
+            except BaseException as exc:
+                if os.environ.get(_DEBUG):
+                    os.write(2, f"cell: {exc!r}\n".encode())
+                os._exit(1)
+            _run_estimate(source, limits, task_r, answer_w)
+        os.close(task_r)
+        os.close(answer_w)
+        if pid > 0:
+            self.pid = pid
 
     def close(self) -> None:
         for fd in (self.task_w, self.answer_r):
@@ -396,14 +426,13 @@ def _run(cell: _Cell, payload: bytes, cap: int, proto_in: int, prepare) -> tuple
     has ended. A ``K`` frame on stdin (the trusted side's timeout or Ctrl-C) or an answer
     over its cap kills the estimate. ``(exit code, answer frame)``: the frame is ``A`` and
     the answer, ``O`` (oversized) or ``N`` (none)."""
-    cell.settle()
     if cell.pid is None:
         cell.close()
         prepare()
         return 1, b"N"
     try:
         pidfd = os.pidfd_open(cell.pid)
-    except OSError:  # not this server's child: nothing to wait for
+    except OSError:  # gone already (reaped): nothing to wait for
         cell.close()
         prepare()
         return 1, b"N"
