@@ -374,6 +374,7 @@ def _serve() -> None:
     gc.freeze()  # what is loaded stays shared: a cell's collections touch none of it
     wire.write_frame(proto_out, b"R")
     ready: dict[str, _Cell] = {}  # the next estimate's cell, by plugin and limits
+    warm = False
     while True:
         try:
             payload = wire.read_frame(proto_in, _REQUEST_CAP)
@@ -388,6 +389,8 @@ def _serve() -> None:
         key = json.dumps([source, limits], sort_keys=True)
         estimate = request.get("op") == "estimate"
         del request
+        if estimate and not warm:  # once: what decoding first loads, every cell shares
+            warm = _warm(payload)
         cell = ready.pop(key, None) if estimate else None
         if cell is None:
             cell = _Cell(source, limits)
@@ -400,6 +403,19 @@ def _serve() -> None:
 
 #: At most this many prepared cells per server (one per plugin and limits).
 _READY_MAX = 16
+
+
+def _warm(payload: bytes) -> bool:
+    """Decode one task here (and drop it), so that what a first decoding loads and
+    caches (pandas' lazy parts) is in the image every cell starts from; no plugin has
+    run in this process."""
+    import numpy as np
+
+    with contextlib.suppress(Exception):
+        wire.decode_task(*wire.unpack(payload, _REQUEST_CAP))
+        wire.encode_answer(np.zeros((4, 2)), {"m": 1.0})
+    gc.freeze()
+    return True
 
 
 def _prepare(ready: dict[str, _Cell], key: str, source: list, limits: dict,

@@ -270,6 +270,20 @@ def _setpriv() -> str:
                        "with util-linux's setpriv (/usr/bin/setpriv), which is not installed")
 
 
+def _widen(fd: int) -> None:
+    """Make the pipe ``fd`` hold a whole task (8 MiB, or the unprivileged maximum,
+    ``/proc/sys/fs/pipe-max-size``): a task is written in one call, not in as many
+    wake-ups of the server as 64 KiB go into it."""
+    import fcntl
+
+    for size in (8 << 20, 1 << 20):
+        try:
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+            return
+        except OSError:
+            continue
+
+
 class _Server:
     """One sandbox server (see the module docstring), used by one thread at a time."""
 
@@ -284,6 +298,8 @@ class _Server:
             os.close(info_w)
         self._buf = bytearray()
         self.broken = False
+        for pipe in (self.proc.stdin, self.proc.stdout):  # a task in one write, if it fits
+            _widen(pipe.fileno())
         try:
             info = self._read_info(info_r)
             self.pid = int(info["child-pid"])
