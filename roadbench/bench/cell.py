@@ -2,20 +2,28 @@
 roadbench.bench.cell``, started by :mod:`roadbench.bench.sandbox` under bubblewrap).
 
 It imports numpy, scipy and roadbench and loads roadbench's compiled kernels once, from
-a read-only copy whose SHA-256 it checks first (``ROADBENCH_KERNEL_MANIFEST``), then for
-each request (a frame on stdin, :mod:`roadbench.bench.wire`) forks a *cell*:
+a read-only copy whose SHA-256 it checks first (``ROADBENCH_KERNEL_MANIFEST``), and is
+pid 1 of the sandbox (and a subreaper). Each estimate runs in a *cell* of its own, one
+process made by one ``clone(2)`` of the server:
 
-- the cell's first process unshares a new user, mount, pid, IPC, network and UTS
-  namespace and forks the estimate, pid 1 of that pid namespace, so every process the
-  estimate starts (``setsid`` or not) dies with it and none can see, signal or ptrace
-  another estimate or the server;
-- the estimate mounts its own size-capped tmpfs on ``/tmp`` and ``/dev/shm`` (also its
-  ``HOME``) and a ``/proc`` of its own namespace, sets its rlimits (address space, file
-  size, processes, CPU, no core), drops every capability, closes every descriptor but
-  the answer pipe, points stdout and stderr at ``/dev/null``, and only then imports the
-  plugins (never imported by the server) and runs the estimator;
-- the first process reads the answer (capped at what the task's size allows) and
-  forwards it in one frame; the server then reports the exit code.
+- it is pid 1 of new user, mount, pid, IPC, network and UTS namespaces, so every process
+  the estimate starts (``setsid`` or not) dies with it and none can see, signal or
+  ptrace another estimate or the server;
+- it mounts its own size-capped tmpfs on ``/tmp`` and ``/dev/shm`` (also its ``HOME``)
+  and a ``/proc`` of its own namespace, sets its rlimits (address space, file size,
+  processes, CPU, no core), drops every capability, closes every descriptor but its
+  task and answer pipes, points stdout and stderr at ``/dev/null``, and only then
+  imports its one plugin (never imported by the server);
+- only then does it read its one request (a frame, :mod:`roadbench.bench.wire`) from
+  its task pipe, run the estimator, write the answer and exit; the server reads the
+  answer (capped at what the task's size allows), reaps the cell and sends the trusted
+  side the answer in one frame, then the exit code.
+
+Because a cell has nothing of its task until the task arrives, the server makes the
+next cell for the same plugin and limits (one per plugin) while the current estimate
+runs: the request waits only for the task to be copied in, the estimate and its exit.
+A cell serves one request; its CPU time (the plugin's import included) is reaped into
+the server's account in the window of that request alone.
 
 Nothing a plugin writes reaches the trusted side except that one capped frame, which the
 trusted side parses without pickle (:func:`roadbench.bench.wire.decode_answer`).
