@@ -279,11 +279,13 @@ def _close_all_but(*keep: int) -> None:
 def _spawn() -> int:
     """Make the estimate's process, in new user, mount, pid, IPC, network and UTS
     namespaces (pid 1 in its own): one ``clone(2)`` where its number is known (x86_64,
-    aarch64), else ``unshare(2)`` in a first child that forks it and exits (the estimate
-    is then this server's child all the same: it is the subreaper). Returns the pid in
-    the parent, 0 in the estimate."""
+    aarch64) while this process has one thread, else ``unshare(2)`` in a first child
+    that forks it and exits (the estimate is then this server's child all the same: it
+    is the subreaper). Returns the pid in the parent, 0 in the estimate."""
     sys.stdout.flush()
-    if _SYS_CLONE is not None:  # no CLONE_VM: a copy of this process, as fork makes
+    if _SYS_CLONE is not None and len(os.listdir("/proc/self/task")) == 1:
+        # no CLONE_VM: a copy of this process, as fork makes; only with no other thread,
+        # whose locks (held at that instant) fork's handlers would otherwise reset
         pid = _libc.syscall(ctypes.c_long(_SYS_CLONE),
                             ctypes.c_ulong(_CELL_SPACES | signal.SIGCHLD),
                             ctypes.c_void_p(0), ctypes.c_void_p(0), ctypes.c_void_p(0),

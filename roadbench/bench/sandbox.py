@@ -204,6 +204,9 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           # no purging thread in pyarrow's jemalloc (pandas imports it): the server
+           # stays one thread, which its clone(2) of each cell needs (cell._spawn)
+           "JE_ARROW_MALLOC_CONF": "background_thread:false",
            "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest),
            "ROADBENCH_SANDBOX_VIEW": json.dumps(
                [b for b in binds or [] if Path(b).is_relative_to("/tmp")])}
