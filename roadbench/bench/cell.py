@@ -2,31 +2,23 @@
 roadbench.bench.cell``, started by :mod:`roadbench.bench.sandbox` under bubblewrap).
 
 It imports numpy, scipy and roadbench and loads roadbench's compiled kernels once, from
-a read-only copy whose SHA-256 it checks first (``ROADBENCH_KERNEL_MANIFEST``), and is
-pid 1 of the sandbox (and a subreaper). Each estimate runs in a *cell* of its own, one
-process made by one ``clone(2)`` of the server:
+a read-only copy whose SHA-256 it checks first (``ROADBENCH_KERNEL_MANIFEST``); it is pid
+1 of the sandbox and a subreaper. Each estimate runs in a *cell*, one ``clone(2)`` of the
+server, pid 1 of new user, mount, pid, IPC, network and UTS namespaces (so every process
+it starts, ``setsid`` or not, dies with it, and none can see, signal or ptrace another
+estimate or the server). The cell mounts its own size-capped tmpfs on ``/tmp`` (its
+``HOME``) and ``/dev/shm`` and its own ``/proc``, sets its rlimits, drops every
+capability, keeps only its task and answer pipes (stdout, stderr: ``/dev/null``), imports
+its one plugin (the server never does), and only then reads its one request (a frame,
+:mod:`roadbench.bench.wire`), estimates, answers and exits. The server reads the answer
+(capped at what the task allows), reaps the cell, and sends the trusted side the answer
+in one frame, then the exit code.
 
-- it is pid 1 of new user, mount, pid, IPC, network and UTS namespaces, so every process
-  the estimate starts (``setsid`` or not) dies with it and none can see, signal or
-  ptrace another estimate or the server;
-- it mounts its own size-capped tmpfs on ``/tmp`` and ``/dev/shm`` (also its ``HOME``)
-  and a ``/proc`` of its own namespace, sets its rlimits (address space, file size,
-  processes, CPU, no core), drops every capability, closes every descriptor but its
-  task and answer pipes, points stdout and stderr at ``/dev/null``, and only then
-  imports its one plugin (never imported by the server);
-- only then does it read its one request (a frame, :mod:`roadbench.bench.wire`) from
-  its task pipe, run the estimator, write the answer and exit; the server reads the
-  answer (capped at what the task's size allows), reaps the cell and sends the trusted
-  side the answer in one frame, then the exit code.
-
-Because a cell has nothing of its task until the task arrives, the server makes the
-next cell for the same plugin and limits (one per plugin) while the current estimate
-runs: the request waits only for the task to be copied in, the estimate and its exit.
-A cell serves one request; its CPU time (the plugin's import included) is reaped into
-the server's account in the window of that request alone.
-
-Nothing a plugin writes reaches the trusted side except that one capped frame, which the
-trusted side parses without pickle (:func:`roadbench.bench.wire.decode_answer`).
+Since a cell has nothing of its task before it arrives, the server makes the next cell
+for the same plugin and limits while the current estimate runs. A cell's CPU time (its
+import included) is reaped in the window of its own request alone. Nothing a plugin
+writes reaches the trusted side but that one capped frame, parsed without pickle
+(:func:`roadbench.bench.wire.decode_answer`).
 """
 
 from __future__ import annotations
@@ -277,11 +269,9 @@ def _close_all_but(*keep: int) -> None:
 
 
 def _spawn() -> int:
-    """Make the estimate's process, in new user, mount, pid, IPC, network and UTS
-    namespaces (pid 1 in its own): one ``clone(2)`` where its number is known (x86_64,
-    aarch64) while this process has one thread, else ``unshare(2)`` in a first child
-    that forks it and exits (the estimate is then this server's child all the same: it
-    is the subreaper). Returns the pid in the parent, 0 in the estimate."""
+    """The estimate's process in new namespaces (pid 1 in its own): one ``clone(2)``
+    (x86_64, aarch64, this process of one thread), else ``unshare(2)`` in a first child
+    that forks it and exits (this subreaper gets it). The pid here, 0 in the estimate."""
     sys.stdout.flush()
     if _SYS_CLONE is not None and len(os.listdir("/proc/self/task")) == 1:
         # no CLONE_VM: a copy of this process, as fork makes; only with no other thread,
@@ -332,9 +322,8 @@ def _map_ids(uid: int, gid: int) -> None:
 
 
 class _Cell:
-    """One estimate's cell, made for a plugin ``source`` and ``limits``: its process
-    prepares itself (namespaces, mounts, rlimits, the plugin's import) until its one
-    request arrives on its task pipe; the server owns the pipes' other ends."""
+    """One estimate's cell for a plugin ``source`` and ``limits``, preparing itself
+    until its one request arrives on its task pipe (the server owns the other ends)."""
 
     def __init__(self, source: list, limits: dict) -> None:
         task_r, self.task_w = os.pipe()
@@ -416,9 +405,8 @@ _READY_MAX = 16
 
 
 def _warm(payload: bytes) -> bool:
-    """Decode one task here (and drop it), so that what a first decoding loads and
-    caches (pandas' lazy parts) is in the image every cell starts from; no plugin has
-    run in this process."""
+    """Decode one task here and drop it: what a first decoding loads (pandas' lazy
+    parts) is then in every cell's image. No plugin runs in this process."""
     import numpy as np
 
     with contextlib.suppress(Exception):
@@ -430,8 +418,8 @@ def _warm(payload: bytes) -> bool:
 
 def _prepare(ready: dict[str, _Cell], key: str, source: list, limits: dict,
              estimate: bool) -> None:
-    """Start the next estimate's cell for ``source`` and ``limits`` (estimates only: a
-    discovery is once per plugin), unless one is ready or the server holds its most."""
+    """Start the next estimate's cell for ``source`` and ``limits`` (not for a
+    discovery), unless one is ready or :data:`_READY_MAX` are."""
     if estimate and key not in ready and len(ready) < _READY_MAX:
         ready[key] = _Cell(source, limits)
 
@@ -447,11 +435,10 @@ def _header(payload: bytes) -> dict:
 
 
 def _run(cell: _Cell, payload: bytes, cap: int, proto_in: int, prepare) -> tuple[int, bytes]:
-    """Hand ``payload`` to ``cell``, then (the task written) ``prepare()`` the next cell
-    while this estimate runs; read the answer (at most ``cap`` bytes) until the estimate
-    has ended. A ``K`` frame on stdin (the trusted side's timeout or Ctrl-C) or an answer
-    over its cap kills the estimate. ``(exit code, answer frame)``: the frame is ``A`` and
-    the answer, ``O`` (oversized) or ``N`` (none)."""
+    """Hand ``payload`` to ``cell``, ``prepare()`` the next cell, read the answer (at most
+    ``cap`` bytes) until the estimate has ended; a ``K`` frame (the trusted side's timeout
+    or Ctrl-C) or an oversized answer kills it. ``(exit code, frame)``: ``A`` + answer,
+    ``O`` (oversized) or ``N`` (none)."""
     if cell.pid is None:
         cell.close()
         prepare()
