@@ -126,6 +126,9 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           # no purging thread in pyarrow's jemalloc (pandas imports it): the server
+           # stays one thread, which its clone(2) of each cell needs (cell._spawn)
+           "JE_ARROW_MALLOC_CONF": "background_thread:false",
            "NUMBA_CACHE_DIR": KERNEL_DIR, "ROADBENCH_KERNEL_MANIFEST": json.dumps(manifest),
            "ROADBENCH_SANDBOX_VIEW": json.dumps(
                [b for b in binds or [] if Path(b).is_relative_to("/tmp")])}
@@ -192,6 +195,20 @@ def _setpriv() -> str:
                        "with util-linux's setpriv (/usr/bin/setpriv), which is not installed")
 
 
+def _widen(fd: int) -> None:
+    """Make the pipe ``fd`` hold a whole task (8 MiB, or the unprivileged maximum,
+    ``/proc/sys/fs/pipe-max-size``): a task is written in one call, not in as many
+    wake-ups of the server as 64 KiB go into it."""
+    import fcntl
+
+    for size in (8 << 20, 1 << 20):
+        try:
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+            return
+        except OSError:
+            continue
+
+
 class _Server:
     """One sandbox server (see the module docstring), used by one thread at a time."""
 
@@ -206,6 +223,8 @@ class _Server:
             os.close(info_w)
         self._buf = bytearray()
         self.broken = False
+        for pipe in (self.proc.stdin, self.proc.stdout):  # a task in one write, if it fits
+            _widen(pipe.fileno())
         try:
             info = self._read_info(info_r)
             self.pid = int(info["child-pid"])
