@@ -162,7 +162,7 @@ def test_a_sandboxed_discovery_report_of_requires_is_validated_data():
     arrives as plain data from the sandboxed discovery, and anything malformed is taken as
     no declaration (the estimator runs, and fails on its own, rather than hiding rows)."""
     from roadbench.bench.running.capabilities import Requirements
-    from roadbench.bench.running.sandbox import _requirements
+    from roadbench.bench.running.discovery import _requirements
 
     good = {"channels": ["disp_front", "acc_body"], "sensors": ["ideal"], "unknowns": [8]}
     assert _requirements(good) == Requirements(("disp_front", "acc_body"), ("ideal",), (8,))

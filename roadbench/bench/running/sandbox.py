@@ -28,7 +28,6 @@ import contextlib
 import hashlib
 import json
 import os
-import re
 import select
 import shutil
 import signal
@@ -39,11 +38,11 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from roadbench.bench.running import wire
+from roadbench.bench.running.discovery import DiscoveredEstimator, parse_listing
 from roadbench.bench.running.estimator import Estimate
 from roadbench.bench.running.view import (
     INSTALL_HINT,
@@ -61,7 +60,7 @@ if TYPE_CHECKING:
     from roadbench.scenarios.task import Task
 
 __all__ = ["Sandbox", "sandboxing", "require_bwrap", "view", "ERRORS", "INSTALL_HINT",
-           "DiscoveredEstimator", "check_outside_view", "plugin_sources", "SANDBOX_PATH",
+           "check_outside_view", "plugin_sources", "SANDBOX_PATH",
            "sandbox_path", "system_binds"]
 
 #: The only error texts a hidden row can carry (worker text never reaches a row).
@@ -87,8 +86,6 @@ _KILL_WAIT_S = 10.0
 _POLL_S = 0.05
 _TMPFS_BYTES = 256 << 20
 _DISCOVERY_CAP = 1 << 18
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,63}$")
-_VERSION = re.compile(r"^[A-Za-z0-9._+-]{1,32}$")
 
 
 class _Kernels:
@@ -333,42 +330,6 @@ class _Server:
             self.proc.stdout.close()
 
 
-@dataclass(frozen=True)
-class DiscoveredEstimator:
-    """An estimator as the sandboxed discovery reported it (validated plain values);
-    ``source`` is the plugin it came from, ``(kind, name)`` with kind ``entry_point`` or
-    ``module``, as this process enumerated it (:func:`plugin_sources`), not as reported."""
-
-    name: str
-    version: str
-    description: str
-    origin: str
-    source: tuple[str, str] = ("", "")
-    #: what it needs of a scenario (:mod:`roadbench.bench.running.capabilities`), as reported and
-    #: validated; none when the report was missing or invalid
-    requires: Any = None
-
-
-def _requirements(reported: Any) -> Any:
-    """A discovery report's ``requires`` as a validated
-    :class:`~roadbench.bench.running.capabilities.Requirements`: lists of at most 64 known channel
-    names, sensor-grade names and unknown-set sizes; anything else is no declaration."""
-    from roadbench.bench.running.capabilities import Requirements
-
-    if not isinstance(reported, dict):
-        return Requirements()
-    try:
-        fields = {k: reported.get(k, []) for k in ("channels", "sensors", "unknowns")}
-        if not all(isinstance(v, list) and len(v) <= 64 for v in fields.values()):
-            return Requirements()
-        if not (all(isinstance(c, str) for c in fields["channels"] + fields["sensors"])
-                and all(type(n) is int for n in fields["unknowns"])):
-            return Requirements()
-        return Requirements(**{k: tuple(v) for k, v in fields.items()})
-    except (TypeError, ValueError):
-        return Requirements()
-
-
 class Sandbox:
     """The sandbox of one hidden run: per-thread servers, the kernel copy. Use through
     :func:`sandboxing`."""
@@ -424,27 +385,7 @@ class Sandbox:
                        "answer_cap": _DISCOVERY_CAP, "limits": {
                            "tmpfs_bytes": 16 << 20, "cpu_s": 120, "memory_bytes": 4 << 30}}),
             _DISCOVERY_CAP, 120.0, None)
-        listed: list[DiscoveredEstimator] = []
-        try:
-            if out != "answer":
-                raise wire.WireError(out)
-            header, arrays = wire.unpack(answer)
-            if header.get("status") != "ok" or arrays or not isinstance(
-                    header.get("estimators"), list):
-                raise wire.WireError("status")
-            for e in header["estimators"][:1000]:
-                name, version = e.get("name"), e.get("version")
-                if not (isinstance(name, str) and _NAME.match(name) and isinstance(
-                        version, str) and _VERSION.match(version)) or any(
-                        d.name == name for d in listed):
-                    continue  # an unlistable name cannot be run
-                listed.append(DiscoveredEstimator(
-                    name, version, _printable(e.get("description"), 500),
-                    _printable(e.get("origin"), 200), source,
-                    _requirements(e.get("requires"))))
-        except (wire.WireError, AttributeError, TypeError):
-            return []
-        return listed
+        return parse_listing(out, answer, source)
 
     def estimate(self, task: Task, estimator: str, options: dict[str, Any] | None = None,
                  timeout: float | None = None, memory_limit: int | None = None,
@@ -506,11 +447,6 @@ class Sandbox:
         for srv in servers:
             srv.close()
         self.kernels.close()
-
-
-def _printable(value: Any, cap: int) -> str:
-    text = value if isinstance(value, str) else ""
-    return "".join(c for c in text[:cap] if c.isprintable())
 
 
 @contextlib.contextmanager
