@@ -241,6 +241,25 @@ def test_rows_finishing_after_the_interrupt_are_kept(plugins, cache, tmp_path):
     assert all(r["status"] == "ok" for r in rows) and exc.value.summary.written == 2
 
 
+def test_the_run_never_waits_inside_the_futures_own_locks(plugins, cache, tmp_path,
+                                                          monkeypatch):
+    """``concurrent.futures.wait`` takes every future's lock in a Python loop; a Ctrl-C
+    landing there left a lock held, the worker finishing that future blocked for ever and
+    the interpreter hung at exit joining it (once in CI: SIGINT, no exit in 300 s). The run
+    waits on a queue its futures' done callbacks fill: here ``wait`` would fail the run."""
+    import concurrent.futures as cf
+
+    def no_wait(*args, **kwargs):
+        raise AssertionError("the run called concurrent.futures.wait")
+
+    monkeypatch.setattr(cf, "wait", no_wait)
+    summary = run(["t-zero", "mve-nominal"], [tiny()], tmp_path, cache=cache, jobs=2,
+                  progress=False)
+    rows = ResultsStore(tmp_path).read()
+    assert summary.written == len(rows) == 3 and summary.failed == 0
+    assert {r["estimator"] for r in rows} == {REFERENCE, "t-zero", "mve-nominal"}
+
+
 # ------------------------------------------------------------------ 5. output paths
 def test_simulate_checks_the_destination_before_simulating(capsys):
     """Old code: simulated first, then failed naming a temporary file."""

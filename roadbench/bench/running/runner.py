@@ -25,6 +25,7 @@ import concurrent.futures as cf
 import contextlib
 import functools
 import os
+import queue
 import secrets
 import signal
 import sys
@@ -349,7 +350,7 @@ def run(
         servers.callback(prep_pool.shutdown, wait=False, cancel_futures=True)
     else:
         prep_pool = None
-    futures: dict[cf.Future, tuple[dict[str, Any], Task, Truth]] = {}
+    futures = _InFlight()
     try:
         for s, entries, get in _prepared(pending, cache, prep_pool, 2 * jobs):
             try:
@@ -382,7 +383,7 @@ def run(
                     fut = pool.submit(run_isolated, *args, stop=stop)
                 else:
                     fut = pool.submit(run_isolated, *args)
-                futures[fut] = (row, task, truth)
+                futures.add(fut, (row, task, truth))
             while len(futures) >= 4 * jobs:  # bound the tasks held in memory
                 _drain(futures, record, block=True, keep=keep)
             _drain(futures, record, block=False, keep=keep)
@@ -390,10 +391,10 @@ def run(
             _drain(futures, record, block=True, keep=keep)
     except KeyboardInterrupt:
         stop.set()  # local workers are killed within a poll interval
-        for fut in futures:
+        for fut in futures.pending:
             fut.cancel()
         # keep every row that finished meanwhile (interrupted ones are not rows)
-        cf.wait(list(futures), timeout=5.0)
+        futures.settle(5.0)
         _drain(futures, record, block=False, keep=keep)
         bar.close()
         raise RunInterrupted(RunSummary(Path(out_dir), written, skipped, failed,
@@ -429,15 +430,50 @@ def _discovered(box: Any, names: Sequence[str], anchors: bool) -> dict[str, Any]
     return {n: found[n] for n in names}
 
 
-def _drain(futures: dict, record: Callable, block: bool, keep: Path | None = None) -> None:
+class _InFlight:
+    """The estimates in flight (future -> its row, task and truth) and the queue their
+    futures are put on when done (a done callback, in the worker's thread). The run's
+    thread waits on that queue, never inside ``concurrent.futures.wait``: that takes every
+    future's lock in a Python loop, and a Ctrl-C raised there left some held, so the
+    worker finishing such a future blocked for ever (and the interpreter at exit, joining
+    it)."""
+
+    def __init__(self) -> None:
+        self.pending: dict[cf.Future, tuple[dict[str, Any], Task, Truth]] = {}
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+
+    def __len__(self) -> int:
+        return len(self.pending)
+
+    def add(self, fut: cf.Future, item: tuple[dict[str, Any], Task, Truth]) -> None:
+        self.pending[fut] = item
+        fut.add_done_callback(self._done.put)
+
+    def finished(self, block: bool) -> list[cf.Future]:
+        """The futures done since the last call (with ``block``, at least one)."""
+        out = []
+        with contextlib.suppress(queue.Empty):
+            if block:
+                out.append(self._done.get())
+            while True:
+                out.append(self._done.get_nowait())
+        return [f for f in out if f in self.pending]
+
+    def settle(self, timeout: float) -> None:
+        """Wait until every future is done, at most ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not all(f.done() for f in self.pending):
+            time.sleep(0.05)
+
+
+def _drain(futures: _InFlight, record: Callable, block: bool, keep: Path | None = None
+           ) -> None:
     """Record every finished future (not the cancelled or interrupted ones); with
     ``block``, first wait for at least one."""
     if not futures:
         return
-    done, _ = cf.wait(list(futures), timeout=None if block else 0,
-                      return_when=cf.FIRST_COMPLETED)
-    for fut in done:
-        row, task, truth = futures.pop(fut)
+    for fut in futures.finished(block):
+        row, task, truth = futures.pending.pop(fut)
         if fut.cancelled():
             continue
         try:
