@@ -172,6 +172,10 @@ def test_a_run_with_some_failures_shows_the_table_and_the_failures(plugins, cli_
 
 
 # ------------------------------------------------------------------ 4. Ctrl-C
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_promptly_keeps_finished_rows_exit_130(tmp_path, sig, cli_cache):
     """Old code: after SIGINT the runner waited for the sleeping worker (an hour here)."""
@@ -183,8 +187,10 @@ def test_interrupt_stops_promptly_keeps_finished_rows_exit_130(tmp_path, sig, cl
     args = [str(exe), "run", "--scenario", SID, "--scenario", "C-v25-n5-u2-s1",
             "--estimator", "t-sleeps", "--estimator", "t-zero", "--jobs", "3",
             "--out", str(out), "--quiet"]
+    # SIGINT as a terminal sends it: a shell without job control starts background
+    # commands (`bash .ci/run &`) with SIGINT ignored, and the run would inherit that
     p = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=_default_sigint)
     store = ResultsStore(out)
     deadline = time.monotonic() + 240
     try:
