@@ -193,7 +193,7 @@ def test_read_only_commands_leave_a_torn_store_byte_identical(tmp_path, capsys):
     assert main(["leaderboard", str(run_dir)]) == 0
     assert main(["leaderboard", str(run_dir), "--format", "csv"]) == 0
     assert main(["check", str(run_dir), "--baseline",
-                 str(root / "leaderboard/baseline.csv")]) in (0, 1)
+                 str(root / "leaderboard/world2/baseline.csv")]) in (0, 1)
     assert main(["list"]) == 0
     assert _tree_digest(tmp_path) == before
     err = capsys.readouterr().err

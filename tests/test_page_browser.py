@@ -10,9 +10,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parent.parent
-#: The official board (world 2, hidden rows) and the paper world's board.
+#: The official board (a season's hidden evaluation: aggregates only), world 2's public
+#: board and the paper world's board.
 PAGES = {"official": ROOT / "leaderboard" / "index.html",
+         "world2": ROOT / "leaderboard" / "world2" / "index.html",
          "paper-world": ROOT / "leaderboard" / "paper-world" / "index.html"}
+#: The boards that publish every row (the hidden season's page publishes none).
+ROW_PAGES = ("world2", "paper-world")
 
 
 def _chromium() -> str | None:
@@ -92,6 +96,8 @@ def test_no_horizontal_overflow_at_1280_px(page):
 
 
 def test_filters_show_exactly_the_matching_rows(page):
+    if page.board not in ROW_PAGES:
+        pytest.skip("a hidden season's page publishes no rows (test_the_season_page_...)")
     data = json.loads(page.text_content("#rows-data"))
     j = data["columns"].index("estimator")
     name = data["rows"][0][j]
@@ -233,9 +239,9 @@ def _visible_rows(pg, j):
 
 @pytest.mark.parametrize("width", [390, 1280])
 def test_filters_by_vehicle_and_sensor_grade_change_the_table(browser, width):
-    """The official board (world 2: four vehicles, three sensor grades): a vehicle, then
-    a sensor grade, leave exactly the rows of the embedded data with those values."""
-    path = PAGES["official"]
+    """World 2's board (four vehicles, three sensor grades): a vehicle, then a sensor
+    grade, leave exactly the rows of the embedded data with those values."""
+    path = PAGES["world2"]
     if not path.exists():
         pytest.skip(f"{path} not published")
     pg = _at(browser, path, width)
@@ -290,4 +296,29 @@ def test_the_breakdown_by_vehicle_is_the_median_of_the_rows(browser):
                          & (ok[axis].astype(str).str.replace(r"\.0$", "", regex=True)
                             == head)]
                 assert np.isclose(v, sel["nrmse"].median(), rtol=1e-12), (axis, name, head)
+    pg.close()
+
+
+def test_the_season_page_publishes_no_scenario_and_sorts_its_aggregates(browser):
+    """The official (hidden) board: no row data, no scenario id of its suite anywhere in
+    the page, every figure of the summary at 3 significant digits; its summary sorts."""
+    from roadbench.scenarios import OFFICIAL_SUITE, suite_ids
+
+    path = PAGES["official"]
+    if not path.exists():
+        pytest.skip(f"{path} not published")
+    text = path.read_text()
+    assert 'id="rows-data"' not in text and "Hidden evaluation, season" in text
+    assert not [s for s in suite_ids(OFFICIAL_SUITE) if s in text]
+    pg = _open(browser, path)
+    col = pg.eval_on_selector_all("#summary thead th", "hs => hs.map(h => h.textContent)")
+    j = next(i for i, h in enumerate(col) if h.startswith("median nRMSE"))
+    cells = pg.eval_on_selector_all("#summary tbody tr", f"rs => rs.map(r => r.cells[{j}]"
+                                    ".dataset.v)")
+    assert cells and all(float(c) == float(f"{float(c):.3g}") for c in cells if c)
+    pg.locator("#summary thead th").nth(j).click()
+    values = [float(c) for c in pg.eval_on_selector_all(
+        "#summary tbody tr", f"rs => rs.map(r => r.cells[{j}].dataset.v)") if c]
+    assert values == sorted(values) and len(values) >= 3
+    assert pg.errors == []
     pg.close()

@@ -255,7 +255,7 @@ def test_submit_refuses_an_estimator_that_fails_the_conformance_kit():
 
 # --------------------------------------------------------------------------- check
 def _rows(name: str, n: int = 3) -> pd.DataFrame:
-    base = pd.read_csv(ROOT / "leaderboard" / "baseline.csv")
+    base = pd.read_csv(ROOT / "leaderboard" / "world2" / "baseline.csv")
     rows = base[base["estimator"] == "mve-nominal"].head(n).copy()
     rows["estimator"] = name
     return rows

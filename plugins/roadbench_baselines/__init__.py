@@ -23,11 +23,12 @@ def register_estimators(register):
     except ImportError:  # not written yet
         pass
     else:
-        from roadbench_baselines.variants import MVECuckooJ1, MVECuckooW
+        from roadbench_baselines.variants import MVECuckooJ1, MVECuckooOneRoad, MVECuckooW
 
         register(MVECuckoo)
         register(MVECuckooJ1)
         register(MVECuckooW)
+        register(MVECuckooOneRoad)
         register(MVEPSO)
     from roadbench_baselines.ml_wheelbase import MLWheelbase
 

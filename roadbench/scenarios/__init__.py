@@ -18,6 +18,6 @@ __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 #: The suite of the official (hidden) board's current season: ``roadbench evaluate``'s
 #: default (docs/results.md).
-OFFICIAL_SUITE = "standard"
+OFFICIAL_SUITE = "standard-w3"
 
 __all__ = sorted([*_EXPORTS, "OFFICIAL_SUITE"])

@@ -362,13 +362,19 @@ def _figures(b: Board) -> list:
         return []
 
 
+#: The runner's own rows, described without importing any plugin.
+RUNNER_DESCRIPTIONS = {
+    REFERENCE: "computed by the runner: the MVE profile with the true vehicle (what an "
+               "estimator could reach knowing the vehicle exactly)",
+    ORACLE: "computed by the runner: the smoother of the true model (true vehicle, the "
+            "pavement's static compliance, the road class's spectrum as the prior, the true "
+            "noise statistics, both wheels on one road one wheelbase apart); see "
+            "docs/ceiling.md for where it is not a strict ceiling"}
+
+
 def _descriptions(names: list[str]) -> dict[str, str]:
     """Descriptions of the installed estimators (and of the runner's reference row)."""
-    out = {REFERENCE: "computed by the runner: the MVE profile with the true vehicle (what "
-                      "an estimator could reach knowing the vehicle exactly)",
-           ORACLE: "computed by the runner: the RTS smoother of the true model (true "
-                   "vehicle, pavement, the road class's spectrum as the prior, the true "
-                   "noise statistics): what a perfect estimator could know"}
+    out = dict(RUNNER_DESCRIPTIONS)
     try:
         from roadbench.bench.running.plugins import estimators
 
@@ -407,8 +413,10 @@ def render(df: pd.DataFrame, fmt: str = "md", run_dir: str | Path | None = None,
         notes = hidden_notes(hidden, public) + b.notes
         if fmt == "csv":
             return season_csv(b.summary, b.df)
-        return (season_md if fmt == "md" else season_html)(b.df, b.summary, notes) + (
-            online_section if fmt == "md" else "")
+        if fmt == "md":
+            return season_md(b.df, b.summary, notes) + online_section
+        # the trusted side of a hidden run imports no plugin, so no plugin's description
+        return season_html(b.df, b.summary, notes, descriptions=RUNNER_DESCRIPTIONS)
     b = board(df)
     if fmt == "csv":  # every row: the not-applicable ones too, after the board's
         na = df[df["status"] == NOT_APPLICABLE] if "status" in df else df.iloc[:0]

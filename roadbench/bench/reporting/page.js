@@ -18,6 +18,7 @@ function sortBy(th){var table=th.closest('table'),tb=table.tBodies[0];
 function sortable(t){t.querySelectorAll('thead th').forEach(function(th){
  th.classList.add('s');th.title='click to sort';th.addEventListener('click',function(){sortBy(th);});});}
 document.querySelectorAll('table.sortable').forEach(sortable);
+if(!document.getElementById('rows-data'))return;  // a season page: aggregates only
 var data=JSON.parse(document.getElementById('rows-data').textContent);
 var est=JSON.parse(document.getElementById('estimates-data').textContent);
 var cols=data.columns,num=data.numeric,tb=document.querySelector('#rows tbody');
