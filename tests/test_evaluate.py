@@ -45,7 +45,8 @@ def _store(directory: Path, rows: pd.DataFrame, key) -> None:
 def base_board(tmp_path_factory):
     """The committed public rows of mve-nominal and ekf-augmented on N scenarios of world
     2's board, keyed to a test key as if hidden, as the season's private store, and a board
-    standing in for the published files (evaluate reads none of them): (key, board, store, its rows)."""
+    standing in for the published files (evaluate reads none of them): (key, board, store,
+    its rows)."""
     tmp = tmp_path_factory.mktemp("base")
     key = keygen(tmp / "key")
     hidden = pd.read_csv(ROOT / "leaderboard" / "world2" / "baseline.csv")

@@ -2,12 +2,11 @@
 
 The rear wheel runs over the front wheel's road one wheelbase ``L`` later, so an estimate
 of the road under each wheel is two estimates of one road where both wheels have passed.
-:func:`fuse_wheel_tracks` averages them there (the rear track shifted to the front's level over the points both
-passed: elevations are relative, and the two tracks' levels may differ) and keeps each
-track where
-only one wheel has been: the front track's last ``L`` and the rear track's first ``L`` of
-the window. The fractional delay ``L / (v dt)`` samples is handled by cubic-spline
-interpolation of the tracks over the sample index.
+:func:`fuse_wheel_tracks` averages them there (the rear track shifted to the front's
+level over the points both passed: elevations are relative, and the two tracks' levels
+may differ) and keeps each track where only one wheel has been: the front track's last
+``L`` and the rear track's first ``L`` of the window. The fractional delay
+``L / (v dt)`` samples is handled by cubic-spline interpolation over the sample index.
 
 With errors ``e_f``, ``e_r`` of the two tracks, the fused error on the overlap is
 ``(e_f + e_r) / 2``: its RMS is at most the mean of the two tracks' RMS (the triangle
