@@ -171,3 +171,39 @@ def test_a_sandboxed_discovery_report_of_requires_is_validated_data():
                 {"unknowns": [True]}, {"unknowns": ["8"]}, {"channels": ["acc_body"] * 65},
                 {"channels": [{"__reduce__": 1}]}):
         assert _requirements(bad) == Requirements(), bad
+
+
+def test_an_estimator_of_one_grade_is_not_ranked_and_leaves_the_others_like_for_like(
+        tmp_path):
+    """A phone-only estimator beside full-suite ones (world 3's board: whittle-rts and
+    the MVE family share no scenario). Old code: the shared set was empty, so positions
+    fell back to the names' order (axle-displacement ranked above ml-wheelbase at 1/40 of
+    its error). Now the others are ranked on the lower anchor's scenarios by their medians
+    there, and the narrow one has no rank, with a note saying why."""
+    import pandas as pd
+
+    from roadbench.bench.reporting.leaderboard import board, load_results
+    from roadbench.bench.running.store import ResultsStore
+
+    rows = []
+    lab = [f"w3-A-v10-n5-u8-paper-lab-s{i}" for i in range(6)]
+    phone = [f"w3-A-v10-n5-u8-paper-phone-s{i}" for i in range(6)]
+    for i, s in enumerate(lab + phone):
+        on_phone = s in phone
+        for name, v in (("oracle", 0.01), ("zz-best", 0.02), ("aa-worst", 0.3),
+                        ("mve-nominal", 0.1), ("phone-only", 0.5)):
+            if (name == "mve-nominal" and on_phone) or (name == "phone-only" and not on_phone):
+                continue
+            rows.append({"estimator": name, "version": "1", "scenario": s, "status": "ok",
+                         "nrmse": v * (1 + 0.05 * (i % 6)), "rmse_m": v / 100, "error": ""})
+    store = ResultsStore(tmp_path)
+    for r in rows:
+        store.append(r)
+    b = board(load_results(tmp_path))
+    pos = b.summary.set_index("estimator")["position"]  # six scenarios: ranks are shared
+    assert pos["zz-best"] < pos["mve-nominal"] < pos["aa-worst"]
+    assert pd.isna(pos["phone-only"]) and pd.isna(b.summary.set_index("estimator")["rank"][
+        "phone-only"])
+    shared = b.summary.set_index("estimator")["shared_scenarios"]
+    assert set(shared) == {6}  # the lab scenarios: the phone-only one shrinks nothing
+    assert any(n.startswith("not ranked: phone-only ran 6 scenario(s)") for n in b.notes)

@@ -77,8 +77,9 @@ def test_score_is_100_at_reference_and_0_at_naive(tmp_path):
 
 
 def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
-    """An estimator run only on one scenario is ranked on that scenario against the
-    others' rows there, not on its own (easier) median."""
+    """An estimator run only on one scenario is not ranked above the others on its own
+    (easier) median: it did not run every scenario of the lower anchor, so it has no rank,
+    and the others are ranked on all the scenarios they share."""
     rows = [r for r in _rows() if r["estimator"] in ("reference", "mve-nominal", "good")]
     good = [r for r in rows if r["estimator"] == "good"]
     for r, v in zip(good, (0.01, 0.05, 0.05), strict=True):
@@ -87,9 +88,11 @@ def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
     s = summary(load_results(_store(tmp_path, rows))).set_index("estimator")
     assert s.loc["good", "nrmse_median"] == pytest.approx(0.05)
     assert s.loc["cherry", "nrmse_median"] == pytest.approx(0.02)  # would rank first
-    assert s.loc["good", "position"] < s.loc["cherry", "position"]
-    assert set(s["shared_scenarios"]) == {1}
-    assert "on the 1 scenarios every estimator ran" in render(load_results(tmp_path), "md")
+    assert s.loc["good", "position"] == 1 and np.isnan(s.loc["cherry", "position"])
+    assert set(s["shared_scenarios"]) == {3}
+    md = render(load_results(tmp_path), "md")
+    assert "on the 3 scenarios every estimator ran" in md
+    assert "not ranked: cherry ran 1 scenario(s)" in md
 
 
 def test_formats(tmp_path):

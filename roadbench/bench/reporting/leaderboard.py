@@ -126,6 +126,19 @@ def _shared_scenarios(df: pd.DataFrame) -> set[str]:
     return set.intersection(*sets) if sets else set()
 
 
+def narrow_estimators(df: pd.DataFrame) -> dict[str, int]:
+    """Competitors that did not run every scenario the lower anchor ran (an estimator
+    that declares fewer sensor grades, say): name → its number of scenarios. They are
+    not ranked (:func:`summary`): on their own subset they could not be compared like for
+    like with the others, and letting them shrink the shared scenarios would rank the
+    rest on that subset. Empty when the rows hold no lower anchor."""
+    if not len(df) or NAIVE not in set(df["estimator"]):
+        return {}
+    base = set(df.loc[df["estimator"] == NAIVE, "scenario"])
+    return {name: int(g["scenario"].nunique()) for name, g in df.groupby("estimator")
+            if name not in (REFERENCE, ORACLE) and not base <= set(g["scenario"])}
+
+
 def error_matrix(df: pd.DataFrame, metric: str = "nrmse") -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(errors, present)``: scenarios × estimators frames of ``metric`` (NaN where the
     row failed or is missing; IRI error as its absolute value) and of whether a row exists.
@@ -175,7 +188,9 @@ def summary(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED,
     Position is like for like: competitors (not the reference) are ordered by any failure,
     then by median nRMSE on the scenarios that every estimator in ``df`` has a row for
     (``shared_scenarios`` and ``nrmse_median_shared``), so an estimator run on an easier
-    subset cannot rank above one run on the whole suite. The rank is shared: walking down
+    subset cannot rank above one run on the whole suite; a competitor that did not run
+    every scenario of the lower anchor (:func:`narrow_estimators`) is not ranked and does
+    not shrink that set. The rank is shared: walking down
     the positions, an estimator takes the rank of the group leader above it unless their
     paired test (``tests``, default :func:`comparisons`) is significant
     (:func:`roadbench.bench.reporting.statistics.shared_ranks`); ``p_above`` is the Holm-adjusted
@@ -184,7 +199,8 @@ def summary(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED,
     ``F_lo``, ``F_hi`` over scenarios and over seeds within a condition (``n_boot``
     resamples from ``seed``, the same resamples for every estimator)."""
     ok = df[df["status"] == "ok"]
-    shared = _shared_scenarios(df)
+    narrow = narrow_estimators(df)
+    shared = _shared_scenarios(df[~df["estimator"].isin(narrow)])
     upper = upper_anchor(df)
     rows = []
     by_scn = {name: g.set_index("scenario")["nrmse"] for name, g in ok.groupby("estimator")}
@@ -240,7 +256,7 @@ def summary(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED,
     # competitors ordered by (any failure, median nRMSE) on the shared scenarios;
     # the reference is not ranked
     out["_fail"] = out["failures"] > 0
-    out["_ref"] = out["estimator"].isin((REFERENCE, ORACLE))
+    out["_ref"] = out["estimator"].isin((REFERENCE, ORACLE, *narrow))
     out = out.sort_values(["_ref", "_fail", "nrmse_median_shared", "estimator"],
                           na_position="last", kind="mergesort").reset_index(drop=True)
     out["position"] = np.where(out["_ref"], np.nan, np.cumsum(~out["_ref"].to_numpy()))
@@ -306,6 +322,12 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
     if df["scenario"].nunique() < 2:
         notes.append("fewer than two scenarios: no bootstrap interval or paired test is "
                      "possible, so the intervals and p-values are blank")
+    n_naive = df.loc[df["estimator"] == NAIVE, "scenario"].nunique()
+    for name, n in narrow_estimators(df).items():
+        notes.append(f"not ranked: {name} ran {n} scenario(s), not every one of the "
+                     f"{n_naive} the lower anchor {NAIVE} ran; its figures are over its own "
+                     "scenarios, so they compare with the others' only where the axes (e.g. "
+                     "by sensor grade) match")
     if summ["estimator"].nunique() < 2:
         notes.append("a single estimator: nothing to compare it with")
     elif tests and not can_separate(tests):  # everyone "rank 1" would say nothing
