@@ -4,7 +4,8 @@
 
 RUN_DIR holds rows of ``oracle`` (version 2, the one-road posterior mean),
 ``ml-wheelbase`` and ``mve-cuckoo-w``; BOARD_DIR (default ``leaderboard/runs/standard``)
-a store of the same world-2 ids with the other built-ins and ``oracle`` version 1. On the
+a store of the same ids with the other built-ins (and, world 2's, ``oracle`` version 1;
+RUN_DIR itself where one store holds every row, as world 3's board does). On the
 scenarios where the oracle and ``ml-wheelbase`` both have an ok row: each estimator's
 median nRMSE over the oracle's, the share within 1.2x and 1.5x; the median mean parameter
 error and the share within 0.5 % and 2 %; the median CPU seconds per estimate; the share
@@ -90,7 +91,10 @@ def main(argv: list[str]) -> int:
         d = (nr.loc[ids, "mve-cuckoo-w"] / others["mve-cuckoo-w"] - 1).abs()
         print(f"  (this run's mve-cuckoo-w against BOARD_DIR's: largest relative difference "
               f"{d.max():.1e})")
-    v1 = _wide(board[board["estimator"] == "oracle"], "nrmse").reindex(ids)["oracle"]
+    old = board[(board["estimator"] == "oracle") & (board["version"].astype(str) == "1")]
+    if old.empty:  # BOARD_DIR holds no version-1 oracle (world 3's board): nothing to compare
+        return 0
+    v1 = _wide(old, "nrmse").reindex(ids)["oracle"]
     q = oracle / v1
     print("\none-road oracle / two-road oracle (version 1, BOARD_DIR):")
     for label, mask in (("all", np.ones(len(ids), bool)), ("noise-free", noise_free),
