@@ -133,3 +133,23 @@ def test_mve_causal_conformance():
     from roadbench.testing import check_estimator
 
     check_estimator(get_estimator("mve-causal").cls)
+
+
+def test_an_online_run_on_a_grade_the_estimator_cannot_use_simulates_nothing(
+        tmp_path, cache, monkeypatch):
+    """mve-causal reads displacements, which the phone grade does not measure. Old code:
+    run_online ignored the declaration, simulated the drive and failed the row. Now the
+    row is not applicable, written before any drive is made."""
+    from roadbench.bench.running import online
+    from roadbench.bench.running.capabilities import NOT_APPLICABLE
+
+    def no_drive(*a, **k):
+        raise AssertionError("a drive was simulated")
+
+    monkeypatch.setattr("roadbench.bench.running.runner._prepare", no_drive)
+    phone = "w3-A-v10-n5-u8-paper-phone-s0"
+    s = online.run_online(["mve-causal"], [phone], tmp_path, cache=cache, progress=False)
+    assert s.written == 0 and s.failed == 0
+    rows = [json.loads(line)["row"] for line in (tmp_path / "results.jsonl").read_text()
+            .splitlines()]
+    assert [r["status"] for r in rows] == [NOT_APPLICABLE] and rows[0]["track"] == "online"

@@ -92,7 +92,16 @@ def run_online(
             infos[name].cls, "offline_counterpart", name))
         return row
 
-    pending = [(s, n) for s in scenarios for n in estimators if row_key(base(s, n)) not in done]
+    # an estimator on a scenario it cannot use (its declared requires): a not-applicable
+    # row, no drive simulated for it (roadbench.bench.running.capabilities)
+    from roadbench.bench.running.capabilities import skip_not_applicable
+
+    never = skip_not_applicable({n: infos[n].cls for n in estimators}, scenarios, (),
+                                lambda s, n, _v: base(s, n),
+                                {n: infos[n].version for n in estimators}, store,
+                                report=progress)
+    pending = [(s, n) for s in scenarios for n in estimators
+               if (s, n) not in never and row_key(base(s, n)) not in done]
     skipped = len(scenarios) * len(estimators) - len(pending)
     written = failed = 0
     bar = None
