@@ -38,6 +38,11 @@ DOCUMENTS = [README, *(ROOT / "docs" / f"{name}.md" for name in (
     "ceiling", "development"))]
 EMPTY_DIR = "# in an empty directory"
 
+#: The official board's (world 3's) estimators, as its commands name them.
+_BOARD = ("--estimator mve-nominal --estimator axle-displacement --estimator ekf-augmented "
+          "--estimator mve-cuckoo --estimator mve-pso --estimator mve-cuckoo-w --estimator "
+          "mve-cuckoo-j1 --estimator mve-cuckoo-oneroad --estimator ml-wheelbase --estimator "
+          "whittle-rts")
 #: Documented, too long for CI (or run by another step of .ci/run): command -> reason.
 NOT_RUN: dict[str, str] = {
     "python -m pytest": "the default test run: .ci/run's test step runs it",
@@ -82,8 +87,25 @@ NOT_RUN: dict[str, str] = {
     "roadbench run --suite standard --estimator ekf-augmented --out leaderboard/runs/standard "
     "--jobs 2": "the standard suite's public rows of one estimator, with the oracle and the "
                 "reference: 23 min on two cores",
-    "roadbench leaderboard leaderboard/runs/standard --format csv --out leaderboard/baseline.csv":
+    "roadbench leaderboard leaderboard/runs/standard --format csv --out "
+    "leaderboard/world2/baseline.csv":
         "it re-makes the committed baseline from the run above",
+    "roadbench run --suite standard-w3 " + _BOARD
+    + " --out leaderboard/runs/standard-w3 --jobs 2":
+        "the official board's public run (world 3, 320 scenarios, ten estimators): about an "
+        "hour of two cores",
+    "roadbench run --suite standard-w3 " + _BOARD
+    + ' --secret-key "$KEY" --out "$HIDDEN" --jobs 2':
+        "the official hidden run needs the maintainers' key, which never enters the project",
+    'roadbench leaderboard "$HIDDEN" --secret-key "$KEY" --publish leaderboard --public '
+    'leaderboard/runs/standard-w3': "it reads the maintainers' hidden run above",
+    "roadbench run --suite real " + _BOARD + " --out leaderboard/runs/real --jobs 2":
+        "the real suite's board run (120 scenarios, ten estimators): tens of minutes",
+    "roadbench leaderboard leaderboard/runs/standard --publish leaderboard/world2":
+        "it re-publishes world 2's committed board from its committed rows (a minute of "
+        "bootstrap and figures)",
+    "roadbench leaderboard leaderboard/runs/real --publish leaderboard/real":
+        "it publishes the run above (the committed board is its output)",
 }
 
 _FENCE = re.compile(r"^```(\w*)\s*$")

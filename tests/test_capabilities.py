@@ -206,4 +206,5 @@ def test_an_estimator_of_one_grade_is_not_ranked_and_leaves_the_others_like_for_
         "phone-only"])
     shared = b.summary.set_index("estimator")["shared_scenarios"]
     assert set(shared) == {6}  # the lab scenarios: the phone-only one shrinks nothing
-    assert any(n.startswith("not ranked: phone-only ran 6 scenario(s)") for n in b.notes)
+    assert any(n.startswith("not ranked: phone-only ran 6 scenario(s) and not 6 of the 6")
+               for n in b.notes)

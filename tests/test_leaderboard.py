@@ -92,7 +92,7 @@ def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
     assert set(s["shared_scenarios"]) == {3}
     md = render(load_results(tmp_path), "md")
     assert "on the 3 scenarios every estimator ran" in md
-    assert "not ranked: cherry ran 1 scenario(s)" in md
+    assert "not ranked: cherry ran 1 scenario(s) and not 2 of the 3" in md
 
 
 def test_formats(tmp_path):

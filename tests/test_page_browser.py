@@ -276,7 +276,7 @@ def test_the_breakdown_by_vehicle_is_the_median_of_the_rows(browser):
     import numpy as np
     import pandas as pd
 
-    path = PAGES["official"]
+    path = PAGES["world2"]
     if not path.exists():
         pytest.skip(f"{path} not published")
     pg = _at(browser, path, 1280)

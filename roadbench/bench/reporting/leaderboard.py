@@ -322,10 +322,11 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
     if df["scenario"].nunique() < 2:
         notes.append("fewer than two scenarios: no bootstrap interval or paired test is "
                      "possible, so the intervals and p-values are blank")
-    n_naive = df.loc[df["estimator"] == NAIVE, "scenario"].nunique()
+    base = set(df.loc[df["estimator"] == NAIVE, "scenario"])
     for name, n in narrow_estimators(df).items():
-        notes.append(f"not ranked: {name} ran {n} scenario(s), not every one of the "
-                     f"{n_naive} the lower anchor {NAIVE} ran; its figures are over its own "
+        missing = len(base - set(df.loc[df["estimator"] == name, "scenario"]))
+        notes.append(f"not ranked: {name} ran {n} scenario(s) and not {missing} of the "
+                     f"{len(base)} the lower anchor {NAIVE} ran; its figures are over its own "
                      "scenarios, so they compare with the others' only where the axes (e.g. "
                      "by sensor grade) match")
     if summ["estimator"].nunique() < 2:

@@ -80,6 +80,7 @@ th[aria-sort=descending]:after{content:" \\25BC";color:#000}
 td.t,th.t{text-align:left}.n{white-space:nowrap}
 small{color:#666;white-space:nowrap}
 th{font-weight:600}#rows th{max-width:6.5em}
+#rows td,#rows th{padding:3px 4px;font-size:12px}
 td.err{max-width:16em;overflow-wrap:anywhere;text-align:left;font-size:12px}
 .sig-b{background:#d8f0d8}.sig-w{background:#f6d6d6}.ns{color:#555}
 figure{margin:1em 0;max-width:100%}figure img{max-width:100%;height:auto}

@@ -186,7 +186,8 @@ def season_html(df: pd.DataFrame, summary: pd.DataFrame, notes: list[str],
             f"Aggregates only, {DIGITS} significant digits; no per-scenario value is "
             f"published. <b>Score</b>: 0 = as good as <code>{LOWER}</code>, 100 = as good "
             f"as <code>{html.escape(upper)}</code> "
-            f"({html.escape(UPPER_DESCRIPTIONS.get(upper, upper))}).</p>",
+            f"({html.escape(UPPER_DESCRIPTIONS.get(upper, upper))}; the score's anchor, "
+            "not a ceiling on every scenario: docs/ceiling.md).</p>",
             "<h2 id='summary-h'>Summary</h2>", _season_summary(sections[0][1])]
     if n < MIN_CELL:
         notes = [*notes, f"fewer than {MIN_CELL} hidden scenarios: no figure is published"]
