@@ -65,12 +65,6 @@ NOT_RUN: dict[str, str] = {
     "roadbench paper --jobs 2": "the whole reproduction: 2 min 20 s on 2 cores with drives "
                                 "cached, plus simulating them on a fresh clone",
     "roadbench paper --fast --jobs 2": "minutes of optimisation and simulation",
-    'roadbench run --suite standard --estimator mve-nominal --estimator axle-displacement '
-    '--estimator ekf-augmented --estimator mve-cuckoo --estimator mve-pso --estimator '
-    'mve-cuckoo-w --estimator mve-cuckoo-j1 --secret-key "$KEY" --out "$HIDDEN" --jobs 2':
-        "the official hidden run needs the maintainers' key, which never enters the project",
-    'roadbench leaderboard "$HIDDEN" --publish leaderboard --public leaderboard/runs/standard':
-        "it reads the maintainers' hidden run above",
     "roadbench run --suite standard --estimator mve-nominal --estimator axle-displacement "
     "--estimator ekf-augmented --estimator mve-cuckoo --estimator mve-pso --estimator "
     "mve-cuckoo-w --estimator mve-cuckoo-j1 --out leaderboard/runs/standard --jobs 2":
