@@ -317,10 +317,13 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
         text = pg.inner_text("body")
         b.close()
     assert not errors
-    head = table[0]
-    body = {r[head.index("estimator")]: dict(zip(head, r, strict=True)) for r in table[1:]}
+    # the summary's heads carry their units and an interval line; a cell's figure is its
+    # first line (the interval below it)
+    head = [h.split("\n")[0] for h in table[0]]
+    body = {r[head.index("estimator")]: dict(zip(head, (c.split("\n")[0] for c in r),
+                                                 strict=True)) for r in table[1:]}
     assert set(body) == {"mve-nominal", "my-smoother"}
-    assert body["my-smoother"]["nrmse_median"] == "1"
-    assert float(body["mve-nominal"]["nrmse_median"]) == pytest.approx(builtin, rel=1e-2)
+    assert body["my-smoother"]["median nRMSE"] == "1"
+    assert float(body["mve-nominal"]["median nRMSE"]) == pytest.approx(builtin, rel=1e-2)
     assert body["my-smoother"]["scenarios"] == str(MIN_CELL)
     assert fp in text and not any(i in text for i in ids)
