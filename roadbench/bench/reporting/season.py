@@ -172,7 +172,7 @@ def season_html(df: pd.DataFrame, summary: pd.DataFrame, notes: list[str],
                 descriptions: dict[str, str] | None = None) -> str:
     """One static HTML page of the same aggregates, styled like the public page (sortable
     tables; the notes collapsed), with no row data: the figures are the Markdown's."""
-    from roadbench.bench.reporting.page import _SCRIPT_FILE, _STYLE
+    from roadbench.bench.reporting.page import _SCRIPT_FILE, _STYLE, DEFINITIONS
     from roadbench.bench.running.anchors import LOWER, UPPER_DESCRIPTIONS, upper_anchor
 
     fp, n = html.escape(_fingerprint(df)), df["scenario"].nunique()
@@ -197,8 +197,6 @@ def season_html(df: pd.DataFrame, summary: pd.DataFrame, notes: list[str],
     for i, (title, frame, index) in enumerate(sections[1:]):
         body += [f"<h3>{html.escape(title)}</h3>", _season_table(frame, index, f"axis-{i}")]
     body.append("<h2 id='definitions'>Definitions</h2><dl>")
-    from roadbench.bench.reporting.page import DEFINITIONS
-
     for key in ("score", "nrmse", "rmse_m", "cpu_s", "ci"):
         name, unit, text = DEFINITIONS[key]
         body.append(f"<dt>{html.escape(name)} ({html.escape(unit)})</dt>"
