@@ -14,6 +14,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from roadbench.scenarios import OFFICIAL_QUICK_SUITE
+
 __all__ = ["new_plugin", "plugin_files"]
 
 _NAME = re.compile(r"^[a-z][a-z0-9]*(?:-[a-z0-9]+)*$")
@@ -140,8 +142,8 @@ from {mod} import {cls}
 def test_conformance():
     check_estimator({cls})
 '''
-    quick = (f"roadbench run --suite quick --estimator {name} --no-reference --no-oracle "
-             "--out runs/quick --jobs 2 --quiet")
+    quick = (f"roadbench run --suite {OFFICIAL_QUICK_SUITE} --estimator {name} --no-reference "
+             "--no-oracle --out runs/quick --jobs 2 --quiet")
     readme = f'''# roadbench-{name}
 
 The `{name}` estimator for [roadbench](https://github.com/roadbench/roadbench).
@@ -150,7 +152,7 @@ The `{name}` estimator for [roadbench](https://github.com/roadbench/roadbench).
 pip install -e .                  # registers the estimator through its entry point
 python -m pytest                  # the conformance test (roadbench.testing.check_estimator)
 roadbench list                    # {name} is listed, with this package as its origin
-roadbench run --suite quick --estimator {name} --out runs/{name}
+roadbench run --suite {OFFICIAL_QUICK_SUITE} --estimator {name} --out runs/{name}
 roadbench leaderboard runs/{name}
 ```
 

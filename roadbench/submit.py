@@ -22,6 +22,7 @@ from typing import Any
 
 from roadbench._version import __version__
 from roadbench.bundle import BundleError, bundle_name, check_manifest, write_bundle
+from roadbench.scenarios import OFFICIAL_QUICK_SUITE
 
 __all__ = ["SubmitError", "PluginMetadata", "read_metadata", "plugin_estimators",
            "conformance", "build_wheel", "quick_summary", "submit"]
@@ -165,9 +166,10 @@ def _sig(x: float) -> float | None:
 
 
 def quick_summary(run_dir: Path, names: list[str]) -> dict[str, Any]:
-    """Per estimator of ``names``: scenarios, ok, failed, median nRMSE and median
-    parameter error (%) of its rows in ``run_dir`` (accuracy only: no timing, so the
-    summary of deterministic estimators is reproducible)."""
+    """Per estimator of ``names``: scenarios, ok, not applicable (a sensor grade it does
+    not serve: its ``requires``), failed, median nRMSE and median parameter error (%) of
+    its rows in ``run_dir`` (accuracy only: no timing, so the summary of deterministic
+    estimators is reproducible)."""
     import pandas as pd
 
     from roadbench.bench.reporting.leaderboard import load_results
@@ -177,8 +179,10 @@ def quick_summary(run_dir: Path, names: list[str]) -> dict[str, Any]:
     for name in names:
         rows = df[df["estimator"] == name]
         ok = rows[rows["status"] == "ok"]
+        na = int((rows["status"] == "not applicable").sum())
         out[name] = {
-            "scenarios": int(len(rows)), "ok": int(len(ok)), "failed": int(len(rows) - len(ok)),
+            "scenarios": int(len(rows)), "ok": int(len(ok)), "not_applicable": na,
+            "failed": int(len(rows) - len(ok) - na),
             "nrmse_median": _sig(float(pd.to_numeric(ok["nrmse"]).median())) if len(ok)
             else None,
             "param_error_pct_median": _sig(float(pd.to_numeric(
@@ -187,7 +191,8 @@ def quick_summary(run_dir: Path, names: list[str]) -> dict[str, Any]:
     return out
 
 
-def submit(root: str | Path = ".", out: str | Path | None = None, suite: str = "quick",
+def submit(root: str | Path = ".", out: str | Path | None = None,
+           suite: str = OFFICIAL_QUICK_SUITE,
            jobs: int | None = None, progress: bool = True) -> tuple[Path, str, dict[str, Any]]:
     """Check, build and bundle the plugin in ``root``; returns ``(bundle path, bundle
     SHA-256, manifest)``. The bundle goes to ``out`` (a file, or a directory for the

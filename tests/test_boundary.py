@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -372,12 +373,24 @@ def test_the_publication_holds_no_per_scenario_value(battery, rows, tmp_path):
     text = "".join(p.read_text(errors="replace") for p in (tmp_path / "pub").rglob("*")
                    if p.is_file())
     assert not (tmp_path / "pub" / "hidden.csv").exists()
+    # numbers as tokens of the page's text, not inside its style sheet or script (the
+    # page's CSS has "font:14px": a row's parameter error of 14.02 % once matched it)
+    body = re.sub(r"<(style|script)\b.*?</\1>", "", text, flags=re.S)
+
+    def published(number: str) -> bool:
+        return re.search(rf"(?<![\w.]){re.escape(number)}(?![\w.])", body) is not None
+
     for r in hostile.values():
         if r["status"] == "ok":
             for col in ("nrmse", "rmse_m", "rmse_front_m", "param_error_pct"):
                 v = r[col]
                 if v and not float(v).is_integer():  # 1.0 (a flat road) is in any text
-                    assert repr(v) not in text and f"{v:.3g}" not in text, (r["estimator"], col)
+                    assert repr(v) not in text, (r["estimator"], col)
+                    short = f"{v:.3g}"
+                    # a whole number at 3 digits ("14") cannot be told from the page's
+                    # counts; the full-precision check above still holds for it
+                    if any(c in short for c in ".e"):
+                        assert not published(short), (r["estimator"], col, short)
     assert "hidden-" not in text
 
 

@@ -9,7 +9,7 @@ import json
 import pytest
 
 import roadbench
-from roadbench.bench.running import runner
+from roadbench.bench.running import preparation
 from roadbench.bench.running.capabilities import NOT_APPLICABLE, Requirements, unmet
 from roadbench.bench.running.plugins import get_estimator
 from roadbench.cli import main
@@ -62,11 +62,11 @@ def prepared(monkeypatch):
     (preparing raises, so a prepared scenario's rows are 'failed')."""
     seen = []
 
-    def fake(scenario, cache):
+    def fake(scenario, cache, anchors=()):
         seen.append(scenario.id)
         raise RuntimeError("not simulated in this test")
 
-    monkeypatch.setattr(runner, "_prepare", fake)
+    monkeypatch.setattr(preparation, "_prepare", fake)  # what the runner's _prepared calls
     return seen
 
 

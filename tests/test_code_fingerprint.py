@@ -28,14 +28,14 @@ from roadbench.bench.running import forkserver
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.suites import suite
 from roadbench.bench.running.plugins import get_estimator
-from roadbench.bench.running.runner import _prepare
+from roadbench.bench.running.preparation import _prepare
 out = tempfile.mkdtemp()
 s = suite("quick")[0]
 cache = DriveCache(tempfile.mkdtemp())
 summary = run(["mve-nominal"], [s], out_dir=out, jobs=1, cache=cache, progress=False,
               reference=False, oracle=False)
 forkserver._preload(False)
-task, truth = _prepare(s, cache)
+task, truth, _ = _prepare(s, cache)
 get_estimator("mve-nominal").cls().estimate(task)
 files = sorted({m.__file__ for n, m in list(sys.modules.items())
                 if n.split(".")[0] in ("roadbench", "roadbench_baselines")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from roadbench.bench.running.rows import REFERENCE
 from roadbench.cli import main
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.secret import SecretKey, SecretKeyError, keygen
@@ -273,14 +274,37 @@ def test_a_sandboxed_worker_gets_a_private_copy_of_the_compiled_kernels(tmp_path
 
 
 @pytest.mark.ci
+def test_a_hidden_runs_oracle_rows_are_the_same_with_one_job_and_two(tmp_path, key):
+    """World 3: the oracle and reference rows of a hidden run, prepared in one trusted
+    process (--jobs 1) and in two (--jobs 2), are equal to the bit (one BLAS thread in
+    every preparing process), and so are the estimates on those drives."""
+    reason = _sandbox_reason()
+    if reason:
+        pytest.skip(reason)
+    ids = ["w3-C-v25-n5-u8-escort-ideal-s0", "w3-C-v25-n0-u8-bmw320i-lab-s0"]
+    common = [a for i in ids for a in ("--scenario", i)] + [
+        "--estimator", "mve-nominal", "--quiet", "--secret-key", str(key.path)]
+    env = dict(os.environ, ROADBENCH_CACHE=str(tmp_path / "cache"))
+    runs = {}
+    for jobs in ("1", "2"):
+        rows = _run([*common, "--jobs", jobs, "--out", str(tmp_path / jobs)], env)
+        runs[jobs] = {(r["estimator"], r["scenario"]): r for r in rows}
+    assert set(runs["1"]) == {(e, i) for e in ("oracle", REFERENCE, "mve-nominal") for i in ids}
+    for k, r in runs["1"].items():
+        assert r["status"] == runs["2"][k]["status"] == "ok", k
+        for col in ("nrmse", "rmse_m", "param_error_pct"):
+            assert runs["2"][k][col] == r[col], (k, col)
+
+
+@pytest.mark.ci
 def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
-    """The hidden drives simulated in the parent (one job) and ahead in a pool of trusted
-    processes (two jobs, which inherit the parent's environment) give the same rows bit
-    for bit; on the workers of a 2-worker Dask ``LocalCluster`` they agree to 1e-8 (Dask
-    starts its workers with single-threaded BLAS, which rounds differently: 1.1e-12
-    relative at most, measured on 16 standard scenarios). On Dask too every estimate is
-    sandboxed (each worker's own sandbox): the cheats that read the truth from a process
-    or a file still lose."""
+    """The hidden drives and the runner's rows prepared in one trusted process (one job),
+    in two (two jobs) and on the workers of a 2-worker Dask ``LocalCluster`` give the same
+    rows bit for bit: every trusted process of a hidden run has single-threaded BLAS
+    (a second thread rounds differently, 1.1e-12 relative at most on 16 standard
+    scenarios; before, the pool inherited the parent's threads and Dask had one, so Dask
+    agreed to 1e-8 only). On Dask too every estimate is sandboxed (each worker's own
+    sandbox): the cheats that read the truth from a process or a file still lose."""
     reason = _sandbox_reason()
     if reason:
         pytest.skip(reason)
@@ -292,7 +316,7 @@ def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
     ids = [SCN, "B-v5-n10-u8-s1", "C-v25-n5-u5-s0"]
     common = [a for i in ids for a in ("--scenario", i)] + [
         a for n in ["mve-nominal", *cheats] for a in ("--estimator", n)] + [
-        "--quiet", "--no-reference", "--secret-key", str(key.path)]
+        "--quiet", "--secret-key", str(key.path)]
     runs = {}
     for name, extra in (("serial", ["--jobs", "1"]), ("pool", ["--jobs", "2"]),
                         ("dask", ["--jobs", "2", "--executor", "dask"])):
@@ -300,11 +324,13 @@ def test_a_hidden_run_is_the_same_serial_in_parallel_and_on_dask(tmp_path, key):
         runs[name] = {(r["estimator"], r["scenario"]): r for r in rows}
     naive = {k: r for k, r in runs["serial"].items() if k[0] == "mve-nominal"}
     assert len(naive) == len(ids) and all(r["status"] == "ok" for r in naive.values())
-    for name, rel in (("pool", 0.0), ("dask", 1e-8)):
-        for k, r in naive.items():  # the same drive, the same estimate
+    anchored = {k: r for k, r in runs["serial"].items() if k[0] in ("mve-nominal", REFERENCE)}
+    assert len(anchored) == 2 * len(ids)
+    for name in ("pool", "dask"):
+        for k, r in anchored.items():  # the same drive, the same estimate
             assert runs[name][k]["status"] == "ok"
             for col in ("nrmse", "param_error_pct"):
-                assert runs[name][k][col] == pytest.approx(r[col], rel=rel, abs=0), (name, k)
+                assert runs[name][k][col] == r[col], (name, k)
     for (est, scn), r in runs["dask"].items():
         if est in cheats:
             floor = naive[("mve-nominal", scn)]["nrmse"]

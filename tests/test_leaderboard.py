@@ -95,6 +95,20 @@ def test_rank_is_on_the_scenarios_every_estimator_ran(tmp_path):
     assert "not ranked: cherry ran 1 scenario(s) and not 2 of the 3" in md
 
 
+@pytest.mark.parametrize(("world", "suite"), [(None, "standard-v1"), (2, "standard"),
+                                             (3, "standard-w3")])
+def test_a_board_too_small_to_rank_points_to_its_worlds_standard_suite(tmp_path, world,
+                                                                          suite):
+    """Three scenarios cannot separate any pair; the note names the standard suite of the
+    rows' world (rows without a world are world 1's), the suite that would rank them."""
+    rows = _rows()
+    if world is not None:
+        for r in rows:
+            r["world"] = world
+    md = render(load_results(_store(tmp_path, rows)), "md")
+    assert f"A larger suite (e.g. {suite}) ranks them." in md
+
+
 def test_formats(tmp_path):
     df = load_results(_store(tmp_path, _rows()))
     md = render(df, "md")

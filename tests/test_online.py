@@ -146,7 +146,7 @@ def test_an_online_run_on_a_grade_the_estimator_cannot_use_simulates_nothing(
     def no_drive(*a, **k):
         raise AssertionError("a drive was simulated")
 
-    monkeypatch.setattr("roadbench.bench.running.runner._prepare", no_drive)
+    monkeypatch.setattr("roadbench.bench.running.preparation._prepare", no_drive)
     phone = "w3-A-v10-n5-u8-paper-phone-s0"
     s = online.run_online(["mve-causal"], [phone], tmp_path, cache=cache, progress=False)
     assert s.written == 0 and s.failed == 0

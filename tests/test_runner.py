@@ -123,6 +123,49 @@ def test_dask_local_cluster_gives_the_same_scores(plugins, cache, tmp_path):
     np.testing.assert_array_equal(da[cols].to_numpy(float), db[cols].to_numpy(float))
 
 
+@pytest.mark.ci  # ~5 s: a local Dask cluster
+def test_the_local_dask_workers_keep_glibcs_own_malloc_thresholds():
+    """Dask sets MALLOC_TRIM_THRESHOLD_ in its workers' environment by default, which fixes
+    glibc's mmap threshold (every large array a fresh mmap: one world-3 drive and its
+    oracle took 1.71 s in such a worker against 0.89 s); roadbench's own LocalCluster
+    drops it and keeps Dask's single-threaded BLAS."""
+    pytest.importorskip("dask.distributed")
+    from roadbench.bench.running.runner import _make_executor
+
+    pool, client = _make_executor("dask", 2, None)
+    try:
+        envs = client.run(lambda: {k: os.environ.get(k) for k in (
+            "MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS")})
+    finally:
+        client.close()
+        client.cluster.close()
+    assert len(envs) == 2
+    assert all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}
+               for e in envs.values()), envs
+
+
+def test_a_broken_preparing_pool_fails_its_scenarios_not_the_run():
+    """A preparing process that died (killed, a crash in compiled code) breaks its pool:
+    every later submission raises. Each scenario then gets a getter that raises, so its
+    rows fail with the pool's error and the run goes on to the end, in order."""
+    import concurrent.futures as cf
+    from concurrent.futures.process import BrokenProcessPool
+
+    from roadbench.bench.running.preparation import _prepared
+
+    class Broken(cf.Executor):
+        def submit(self, fn, /, *args, **kwargs):
+            raise BrokenProcessPool("A process in the process pool was terminated abruptly")
+
+    pending = {f"s{i}": [(REFERENCE, "1"), ("mve-nominal", "1")] for i in range(3)}
+    got = list(_prepared(pending, None, Broken(), window=2))
+    assert [s for s, _, _ in got] == ["s0", "s1", "s2"]
+    for _, entries, get in got:
+        assert entries == pending["s0"]
+        with pytest.raises(BrokenProcessPool, match="terminated abruptly"):
+            get()
+
+
 def test_torn_last_line_is_cut_and_middle_damage_refused(tmp_path):
     store = ResultsStore(tmp_path)
     for i in range(3):

@@ -21,10 +21,12 @@ import pytest
 
 import roadbench
 from roadbench import bundle as bundle_mod
+from roadbench.bench.running.store import ResultsStore
 from roadbench.bundle import BundleError, read_bundle, write_bundle
 from roadbench.cli import main
 from roadbench.scaffold import BASELINE, plugin_files
-from roadbench.submit import SubmitError, conformance, read_metadata
+from roadbench.scenarios import OFFICIAL_QUICK_SUITE, OFFICIAL_SUITE
+from roadbench.submit import SubmitError, conformance, quick_summary, read_metadata
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -282,6 +284,20 @@ def test_check_passes_when_every_estimator_has_a_baseline(tmp_path, capsys):
     assert "new:" not in capsys.readouterr().out
 
 
+def test_the_local_summary_counts_not_applicable_rows_apart_from_failures(tmp_path):
+    """A grade the estimator does not serve gives "not applicable" rows (its declared
+    requires); they are neither ok nor failed in the manifest's local summary."""
+    store = ResultsStore(tmp_path)
+    for i, status in enumerate(["ok", "ok", "not applicable", "failed"]):
+        store.append({"estimator": "e", "version": "1", "scenario": f"w3-A-v10-n0-u8-paper-"
+                      f"ideal-s{i}", "status": status,
+                      "nrmse": 0.1 * (i + 1) if status == "ok" else None,
+                      "param_error_pct": 1.0 if status == "ok" else None})
+    got = quick_summary(tmp_path, ["e"])["e"]
+    assert (got["scenarios"], got["ok"], got["not_applicable"], got["failed"]) == (4, 2, 1, 1)
+    assert got["nrmse_median"] == pytest.approx(0.15)  # the median of the two ok rows
+
+
 # --------------------------------------------------------------------------- scaffold
 def test_the_plugin_ci_runs_conformance_the_quick_suite_and_checks_its_own_baseline():
     files = plugin_files("my-smoother", "Ada L", "ada@example.org", "MIT")
@@ -290,7 +306,10 @@ def test_the_plugin_ci_runs_conformance_the_quick_suite_and_checks_its_own_basel
     steps = yaml.safe_load(flow)["jobs"]["benchmark"]["steps"]
     runs = [s.get("run", "") for s in steps]
     assert any("python -m pytest" in r for r in runs)
-    quick = next(r for r in runs if r.startswith("roadbench run --suite quick"))
+    quick = next(r for r in runs if r.startswith("roadbench run --suite "))
+    # the official board's world: its quick suite (every sensor grade, phone included)
+    assert quick.startswith(f"roadbench run --suite {OFFICIAL_QUICK_SUITE} ")
+    assert OFFICIAL_QUICK_SUITE == "quick-w3" and OFFICIAL_SUITE.endswith("-w3")
     assert "--estimator my-smoother" in quick and "--out runs/quick" in quick
     assert any(f"roadbench check runs/quick --baseline {BASELINE}" in r for r in runs)
     # the README makes that baseline with the very same run

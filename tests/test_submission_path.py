@@ -190,15 +190,19 @@ def test_the_whole_path_from_an_empty_directory(tmp_path_factory):
     assert manifest["estimators"] == [{"name": "my-smoother", "version": "1", "description":
                                        "a flat road and the nominal vehicle (skeleton)"}]
     assert manifest["roadbench_version"] == roadbench.__version__
+    from roadbench.scenarios import OFFICIAL_QUICK_SUITE
+    from roadbench.scenarios.suites import suite_ids
+
     local = manifest["local_run"]["estimators"]["my-smoother"]
     # a flat estimate: nRMSE exactly 1 (the mean-removed truth over its own RMS)
-    assert local["ok"] == 5 and local["nrmse_median"] == pytest.approx(1.0, rel=1e-6)
+    # the skeleton serves every grade: all of the official quick suite's scenarios are ok
+    assert local["ok"] == len(suite_ids(OFFICIAL_QUICK_SUITE)) == 6
+    assert local["nrmse_median"] == pytest.approx(1.0, rel=1e-6)
 
     # 5. a board: the built-in's hidden run of the season's first 16 scenarios (enough
     # for the board to publish its aggregates: season.MIN_CELL) with a test key; the
     # per-row results stay in the private store, the board holds aggregates only
     from roadbench.bench.reporting.season import MIN_CELL
-    from roadbench.scenarios.suites import suite_ids
 
     ids = suite_ids("standard")[:MIN_CELL]
     key = base / "test.key"

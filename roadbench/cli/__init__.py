@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-reference", action="store_true",
                      help="skip the reference rows (MVE with the true vehicle)")
     run.add_argument("--no-oracle", action="store_true",
-                     help="skip the oracle rows (world 2: RTS smoother of the true model)")
+                     help="skip the oracle rows (worlds 2 and 3: the posterior mean of the "
+                          "true model, one road under both wheels)")
     run.add_argument("--no-cache", action="store_true", help="do not use the drive cache")
     run.add_argument("--save-estimates", action="store_true",
                      help="keep each estimate (profile, parameters) as DIR/estimates/"
@@ -245,8 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     smt.add_argument("--out", metavar="F", default=None,
                      help="the bundle file, or a directory for its default name "
                      "(default DIR/dist/)")
-    smt.add_argument("--suite", default="quick", metavar="NAME",
-                     help="the suite run locally (default quick)")
+    from roadbench.scenarios import OFFICIAL_QUICK_SUITE
+
+    smt.add_argument("--suite", default=OFFICIAL_QUICK_SUITE, metavar="NAME",
+                     help=f"the suite run locally (default {OFFICIAL_QUICK_SUITE}, the "
+                          "official board's world)")
     smt.add_argument("--jobs", type=_positive(int), default=None,
                      help="parallel workers of the local run (default: number of cores)")
     smt.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -257,8 +257,9 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     path, sha, manifest = submit(args.dir, out=args.out, suite=args.suite, jobs=args.jobs,
                                  progress=not args.quiet)
     for name, s in manifest["local_run"]["estimators"].items():
-        print(f"{name}: {s['ok']}/{s['scenarios']} ok on the {args.suite} suite, median nRMSE "
-              f"{s['nrmse_median']}")
+        na = f", {s['not_applicable']} not applicable" if s["not_applicable"] else ""
+        print(f"{name}: {s['ok']}/{s['scenarios']} ok{na} on the {args.suite} suite, median "
+              f"nRMSE {s['nrmse_median']}")
     print(f"wrote {path}")
     print(f"sha256 {sha}")
     return 0

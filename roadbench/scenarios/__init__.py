@@ -19,5 +19,8 @@ __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 #: The suite of the official (hidden) board's current season: ``roadbench evaluate``'s
 #: default (docs/results.md).
 OFFICIAL_SUITE = "standard-w3"
+#: The official suite's quick counterpart (its world, every sensor grade): what a plugin
+#: author runs locally (``roadbench submit``, the CI that ``roadbench new-plugin`` writes).
+OFFICIAL_QUICK_SUITE = "quick-w3"
 
-__all__ = sorted([*_EXPORTS, "OFFICIAL_SUITE"])
+__all__ = sorted([*_EXPORTS, "OFFICIAL_SUITE", "OFFICIAL_QUICK_SUITE"])

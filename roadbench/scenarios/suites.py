@@ -165,6 +165,9 @@ SUITES = {
              "seeds {0,1} (a long road's segment), 5 %, u8"),
 }
 
+#: The standard suite of each world (a board too small to rank points to its world's).
+STANDARD_SUITES = {1: "standard-v1", 2: "standard", 3: "standard-w3"}
+
 
 def suite_ids(name: str) -> list[str]:
     """Scenario ids of a suite, in a fixed order."""

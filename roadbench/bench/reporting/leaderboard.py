@@ -27,16 +27,11 @@ from roadbench.bench.reporting.statistics import (
     shared_ranks,
     smallest_p,
 )
-from roadbench.bench.running.anchors import (
-    LOWER,
-    ORACLE,
-    UPPER,
-    anchor_problems,
-    upper_anchor,
-)
+from roadbench.bench.running.anchors import LOWER, ORACLE, UPPER, anchor_problems, upper_anchor
 from roadbench.bench.running.capabilities import NOT_APPLICABLE, split_not_applicable
 from roadbench.bench.running.scoring import SCORE_COLUMNS
 from roadbench.bench.running.store import RESULTS_FILE, ResultsStore
+from roadbench.scenarios.suites import STANDARD_SUITES
 
 __all__ = [
     "load_results",
@@ -334,19 +329,21 @@ def board(df: pd.DataFrame, n_boot: int = N_BOOT, seed: int = SEED) -> Board:
     elif tests and not can_separate(tests):  # everyone "rank 1" would say nothing
         summ["rank"] = math.nan
         if df["scenario"].nunique() >= 2:
-            notes.append(_no_ranks_note(tests))
+            notes.append(_no_ranks_note(tests, df.get("world", pd.Series([1]))))
     return Board(df, summ, tests, notes)
 
 
-def _no_ranks_note(tests: list[PairedTest]) -> str:
-    """Why a board shows no ranks (:func:`~roadbench.bench.reporting.statistics.can_separate`)."""
+def _no_ranks_note(tests: list[PairedTest], worlds: pd.Series) -> str:
+    """Why a board shows no ranks (statistics.can_separate); names the rows' standard suite."""
+    world = pd.to_numeric(worlds, errors="coerce").fillna(1).max()  # no world: world 1
     n = max(t.n for t in tests)
     m = sum(bool(np.isfinite(t.p)) for t in tests)
     p = smallest_p(n)
     holm = f", {min(1.0, m * p):.3g} after Holm's correction over {m} pairs" if m > 1 else ""
     return (f"no ranks: with {n} scenarios the paired test cannot separate any two "
             f"estimators (the smallest possible Wilcoxon p is {p:.3g}{holm}; α = {ALPHA}); "
-            "rows are in order of median nRMSE. A larger suite (e.g. standard) ranks them.")
+            "rows are in order of median nRMSE. A larger suite (e.g. "
+            f"{STANDARD_SUITES.get(world, 'standard-w3')}) ranks them.")
 
 
 def _with_board_columns(b: Board) -> pd.DataFrame:

@@ -65,8 +65,9 @@ def run_online(
     """Score ``estimators`` online on ``scenarios`` into ``out_dir`` (resumable, like
     :func:`roadbench.bench.running.runner.run`); returns a ``RunSummary``. Raises ``ValueError``
     for a hidden run (``secret``), an estimator without ``reset``/``step``, or a chunk < 1."""
+    from roadbench.bench.running.preparation import _prepare
     from roadbench.bench.running.rows import _base_row, _finish
-    from roadbench.bench.running.runner import RunSummary, _prepare
+    from roadbench.bench.running.runner import RunSummary
     from roadbench.bench.running.store import fingerprint
 
     if secret is not None:
@@ -123,7 +124,7 @@ def run_online(
     with serving(), cf.ThreadPoolExecutor(max_workers=jobs or os.cpu_count() or 1) as pool:
         for s, names in by_scenario.items():
             try:
-                task, truth = _prepare(s, cache)
+                task, truth, _ = _prepare(s, cache)
             except Exception as exc:  # noqa: BLE001 - a scenario that cannot be built
                 for name in names:
                     row = base(s, name)

@@ -1,4 +1,4 @@
-"""The ``oracle`` row: what a perfect estimator could reach (trusted parent only).
+"""The ``oracle`` row: what a perfect estimator could reach (trusted side only).
 
 Version 2 (:func:`oracle_estimate`): the posterior mean of the one-road model
 (:func:`roadbench.estimation.oneroad.oneroad_smoother`): one road under both wheels, the

@@ -38,7 +38,7 @@ ORACLE_VERSION = "2"
 
 
 def reference_estimate(task: Task, truth: Truth) -> Estimate:
-    """The MVE with the true vehicle (trusted parent only): the benchmark's floor."""
+    """The MVE with the true vehicle (trusted side only): the benchmark's floor."""
     from roadbench.estimation.reconstruction import mve_reconstruct
 
     profile, states = mve_reconstruct(task, truth.vehicle)
@@ -46,7 +46,7 @@ def reference_estimate(task: Task, truth: Truth) -> Estimate:
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
-    """The oracle (trusted parent only): :func:`roadbench.bench.running.oracle.oracle_estimate`."""
+    """The oracle (trusted side only): :func:`roadbench.bench.running.oracle.oracle_estimate`."""
     from roadbench.bench.running.oracle import oracle_estimate as _oracle
 
     return _oracle(task, truth)

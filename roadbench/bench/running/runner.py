@@ -8,23 +8,27 @@ appends the row to the results store. Workers run through any
 (``executor="process"``, ``jobs`` at a time), or Dask distributed
 (``executor="dask"``, ``Client.get_executor()``).
 
-The ``reference`` row of every scenario is the MVE with the true vehicle, computed by
-the trusted parent: the floor an estimator could reach knowing the vehicle exactly.
+The ``reference`` row of every scenario is the MVE with the true vehicle, the ``oracle``
+row the posterior mean of the true model: both computed on the trusted side with the
+scenario's drive (in the parent, or in a hidden run in its trusted pool).
 
 A hidden run (``secret=``, :class:`~roadbench.scenarios.secret.SecretKey`) draws every
 scenario from the key and a nonce of the run (:meth:`Scenario.keyed`), never caches its
-drives, makes the parent non-dumpable (its memory and environment unreadable through
-``/proc``), keeps the run directory private, never imports a plugin, and runs every
-estimate in the bubblewrap sandbox (:mod:`roadbench.bench.running.sandbox`); its rows carry the
-key's fingerprint, which is part of their key, and an HMAC (docs/security.md).
+drives, prepares them (and the runner's rows) ahead in trusted processes with
+single-threaded BLAS (one per job, or the Dask workers: the rows are the same for every
+``jobs`` and executor), makes the parent non-dumpable (its memory and environment
+unreadable through ``/proc``), keeps the run directory private, never imports a plugin,
+and runs every estimate in the bubblewrap sandbox
+(:mod:`roadbench.bench.running.sandbox`); its rows carry the key's fingerprint, which is
+part of their key, and an HMAC (docs/security.md).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import functools
 import os
+import pickle
 import queue
 import secrets
 import signal
@@ -41,6 +45,12 @@ import pandas as pd
 from roadbench.bench.running.capabilities import skip_not_applicable
 from roadbench.bench.running.forkserver import make_undumpable, serving
 from roadbench.bench.running.plugins import get_estimator
+from roadbench.bench.running.preparation import (
+    SINGLE_THREAD_ENV,
+    _environment,
+    _prepared,
+    trusted_pool,
+)
 from roadbench.bench.running.rows import (
     ORACLE,
     ORACLE_VERSION,
@@ -60,7 +70,7 @@ from roadbench.bench.running.worker import DEFAULT_MEMORY_LIMIT, WorkerResult, r
 from roadbench.scenarios.cache import DriveCache
 from roadbench.scenarios.scenario import Scenario
 from roadbench.scenarios.secret import SecretKey
-from roadbench.scenarios.task import Task, Truth, make_task
+from roadbench.scenarios.task import Task, Truth
 
 __all__ = ["run", "RunSummary", "RunInterrupted", "scenario_config", "REFERENCE",
            "REFERENCE_VERSION", "reference_estimate", "ORACLE", "ORACLE_VERSION",
@@ -78,52 +88,16 @@ class RunSummary:
     results: pd.DataFrame
 
 
-def _prepare(scenario: Scenario, cache: DriveCache | None) -> tuple[Task, Truth]:
-    return make_task(scenario, cache)
-
-
-def _prepare_trusted(scenario: Scenario, cache: DriveCache | None) -> tuple[Task, Truth]:
-    """:func:`_prepare` in a trusted helper process (a process pool of this interpreter
-    or a Dask worker): made non-dumpable first, since it holds a hidden drive's truth."""
-    make_undumpable()
-    return make_task(scenario, cache)
-
-
-def _prepared(pending: dict, cache: DriveCache | None, pool: Any, window: int):
-    """``(scenario, entries, get)`` for every pending scenario in order; ``get()`` returns
-    its ``(task, truth)``. With ``pool`` (an executor of trusted processes) the next
-    ``window`` scenarios are simulated ahead in it, else each in this process when asked."""
-    items = list(pending.items())
-    if pool is None:
-        for s, entries in items:
-            yield s, entries, functools.partial(_prepare, s, cache)
-        return
-    ahead: list = []
-    it = iter(items)
-    try:
-        for s, entries in it:
-            ahead.append((s, entries, pool.submit(_prepare_trusted, s, cache)))
-            if len(ahead) >= window:
-                break
-        while ahead:
-            s, entries, fut = ahead.pop(0)
-            nxt = next(it, None)
-            if nxt is not None:
-                ahead.append((*nxt, pool.submit(_prepare_trusted, nxt[0], cache)))
-            yield s, entries, fut.result
-    finally:
-        for *_, fut in ahead:
-            fut.cancel()
-
-
-def _dask_estimate(task: Task, estimator: str, options: dict[str, Any],
+def _dask_estimate(task: bytes, estimator: str, options: dict[str, Any],
                    timeout: float | None, memory_limit: int | None) -> WorkerResult:
     """One hidden estimate on a Dask worker, in that worker's own sandbox
     (:class:`~roadbench.bench.running.sandbox.Sandbox`, one per worker process, closed at its
     exit): the worker is a trusted process, like this one; the estimate never runs
-    outside a sandbox."""
+    outside a sandbox. ``task``: the pickled :class:`Task` (from the trusted run process;
+    the sandbox receives it over its own wire format)."""
     global _WORKER_BOX
     make_undumpable()
+    task = pickle.loads(task)  # noqa: S301 - written by the trusted run process
     if _WORKER_BOX is None:
         import atexit
 
@@ -150,8 +124,20 @@ def _make_executor(executor: str, jobs: int, scheduler: str | None):
         if scheduler:
             client = Client(scheduler)
         else:
-            client = Client(LocalCluster(n_workers=jobs, threads_per_worker=1,
-                                         processes=True, dashboard_address=None))
+            import dask
+
+            # Dask's default MALLOC_TRIM_THRESHOLD_ for its workers fixes glibc's mmap
+            # threshold, so every large array is a fresh mmap: one world-3 drive and its
+            # oracle took 1.71 s in such a worker against 0.89 s without it. And one BLAS
+            # thread, as in the process pool (SINGLE_THREAD_ENV), even when this process's
+            # environment says otherwise (a nanny prefers os.environ to its config)
+            environ = {k: v for k, v in dask.config.get(
+                "distributed.nanny.pre-spawn-environ", {}).items()
+                if k != "MALLOC_TRIM_THRESHOLD_"} | SINGLE_THREAD_ENV
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}), \
+                    _environment(SINGLE_THREAD_ENV):
+                client = Client(LocalCluster(n_workers=jobs, threads_per_worker=1,
+                                             processes=True, dashboard_address=None))
         return client.get_executor(), client
     raise ValueError(f"unknown executor {executor!r}; expected 'process' or 'dask'")
 
@@ -231,9 +217,9 @@ def run(
     finished row is kept and :class:`RunInterrupted` (a ``KeyboardInterrupt``) is raised.
     ``secret``: a hidden run (module docstring). ``anchors`` adds the score's lower anchor
     (:data:`roadbench.bench.running.anchors.LOWER`) when it is registered, as ``roadbench run``
-    does. ``oracle`` adds the oracle row of every scenario (default: for world-2 scenarios
-    only, so paper-world runs are unchanged). Rows of world-2 scenarios carry ``world``
-    and ``sensor``; a store holding rows of another world is refused
+    does. ``oracle`` adds the oracle row of every scenario (default: for the scenarios of
+    worlds 2 and 3, so paper-world runs are unchanged). Rows of world-2 and world-3
+    scenarios carry ``world`` and ``sensor``; a store holding rows of another world is refused
     (:func:`check_world`). A pair whose estimator cannot use the scenario (its
     ``requires``) is not run: it gets a ``not applicable`` row, before any drive is
     simulated (:mod:`roadbench.bench.running.capabilities`). Returns a :class:`RunSummary`.
@@ -336,47 +322,38 @@ def run(
         servers.callback(box.close)
     elif local:  # estimates forked from pre-imported per-thread servers (bench.forkserver)
         servers.enter_context(serving())
-    # the drives of a hidden run (never cached) are simulated ahead in trusted processes:
-    # a pool of this interpreter (spawned: this process has threads) or the Dask workers;
-    # serial here with one job, and for public runs (their drives come from the cache)
-    if client is not None:
-        prep_pool = pool
-    elif hidden and jobs > 1 and len(pending) > 1:
-        import multiprocessing
-
-        prep_pool = cf.ProcessPoolExecutor(
-            max_workers=min(jobs, len(pending)),
-            mp_context=multiprocessing.get_context("spawn"))
-        servers.callback(prep_pool.shutdown, wait=False, cancel_futures=True)
-    else:
-        prep_pool = None
     futures = _InFlight()
     try:
+        # the drives of a hidden run (never cached) and its runner rows are prepared ahead
+        # in trusted processes with single-threaded BLAS (SINGLE_THREAD_ENV): a pool of
+        # this interpreter (spawned: this process has threads), one process per job, or
+        # the Dask workers; for public runs (their drives come from the cache) here
+        if client is not None:
+            prep_pool = pool
+        elif hidden and pending:
+            prep_pool = trusted_pool(jobs, len(pending), stop, servers)
+        else:
+            prep_pool = None
         for s, entries, get in _prepared(pending, cache, prep_pool, 2 * jobs):
             try:
-                task, truth = get()
+                task, truth, done_anchors = get()
             except Exception as exc:  # noqa: BLE001 - a scenario that cannot be built
                 for name, version in entries:
                     row = base_row(s, name, version)
                     row.update(status="failed", error=f"scenario could not be prepared: {exc}")
                     record(row)
                 continue
+            packed = None  # the task as one buffer, for Dask's workers
             for name, version in entries:
                 row = base_row(s, name, version)
-                if name in (REFERENCE, ORACLE):
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    try:
-                        est = (reference_estimate if name == REFERENCE
-                               else oracle_estimate)(task, truth)
-                        res = WorkerResult("ok", estimate=est, wall_s=time.perf_counter() - t0,
-                                           cpu_s=time.process_time() - c0)
-                    except Exception as exc:  # noqa: BLE001
-                        res = WorkerResult("failed", error=f"{type(exc).__name__}: {exc}")
-                    record(_finish(row, task, truth, res))
+                if name in done_anchors:
+                    record(_finish(row, task, truth, done_anchors[name]))
                     continue
                 args = (task, name, options.get(name, {}), timeout, memory_limit)
                 if box is not None and client is not None:
-                    fut = pool.submit(_dask_estimate, *args)
+                    if packed is None:
+                        packed = pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL)
+                    fut = pool.submit(_dask_estimate, packed, *args[1:])
                 elif box is not None:
                     fut = pool.submit(box.estimate, *args, stop=stop)
                 elif local:
@@ -403,11 +380,14 @@ def run(
         bar.close()
         if in_main:
             signal.signal(signal.SIGTERM, previous_term)
-        if client is not None:
-            client.close()
-        elif isinstance(executor, str):
-            pool.shutdown(wait=not stop.is_set(), cancel_futures=True)
-        servers.close()
+        with contextlib.ExitStack() as closing:  # each closes even if one before raised
+            closing.callback(servers.close)
+            if client is not None:
+                if client.cluster is not None:  # the LocalCluster this run started
+                    closing.callback(client.cluster.close)
+                closing.callback(client.close)
+            elif isinstance(executor, str):
+                closing.callback(pool.shutdown, wait=not stop.is_set(), cancel_futures=True)
     return RunSummary(Path(out_dir), written, skipped, failed, time.perf_counter() - t_start,
                       store.frame())
 

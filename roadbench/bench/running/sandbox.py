@@ -120,9 +120,10 @@ def _env(manifest: dict[str, str], binds: list[str] | None = None) -> dict[str, 
     but the plugin selection, no key, no host paths but the import path and the view's
     directories under ``/tmp`` (``binds``), which each cell binds again over its own
     ``/tmp`` (:data:`roadbench.bench.running.cell.VIEW_ENV`)."""
+    from roadbench.bench.running.worker import SINGLE_THREAD_ENV
+
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp",
-           "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1",
-           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1", **SINGLE_THREAD_ENV,
            # no purging thread in pyarrow's jemalloc (pandas imports it): the server
            # stays one thread, which its clone(2) of each cell needs (cell._spawn)
            "JE_ARROW_MALLOC_CONF": "background_thread:false",

@@ -1,4 +1,4 @@
-"""Scores of an estimate against the hidden truth (computed by the trusted parent only)."""
+"""Scores of an estimate against the hidden truth (computed by the trusted run process only)."""
 
 from __future__ import annotations
 

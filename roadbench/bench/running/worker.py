@@ -189,6 +189,17 @@ def check_sandbox() -> None:
 _POLL_S = 0.05
 
 
+#: One BLAS thread, for every process that computes a run's rows: a worker, a sandbox and
+#: the trusted processes of a hidden run (set before a process starts: a loaded OpenBLAS
+#: keeps its thread count). One simulation gains no wall time from a second BLAS thread
+#: and spends twice the CPU (0.3 s wall either way, 0.6 against 0.3 CPU-s on world 3),
+#: and the thread count changes round-off (1e-12 relative): with one thread everywhere a
+#: hidden run's rows are the same for every ``jobs`` and executor (Dask starts its
+#: workers so: ``distributed.nanny.pre-spawn-environ``); a worker's CPU time is one core's.
+SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                     "MKL_NUM_THREADS": "1"}
+
+
 def worker_env() -> dict[str, str]:
     """The environment of a worker process: the parent's, one BLAS thread, and a
     ``PYTHONPATH`` of absolute directories (the parent's entries resolved against its
@@ -197,9 +208,7 @@ def worker_env() -> dict[str, str]:
     else."""
     from roadbench.bench.running.plugins import plugin_module_paths
 
-    env = dict(os.environ)
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        env[var] = "1"  # one core per worker: CPU time means one core
+    env = dict(os.environ) | SINGLE_THREAD_ENV
     entries = [os.path.abspath(e or os.curdir)
                for e in env.get("PYTHONPATH", "").split(os.pathsep) if e]
     entries += [d for d in plugin_module_paths() if d not in entries]
