@@ -344,6 +344,7 @@ def oneroad_smoother(
     x0: np.ndarray | None = None,
     substeps: int = 1,
     interpolation: str = "linear",
+    airborne: np.ndarray | None = None,
 ) -> OneRoadResult:
     """The posterior mean of the one-road model (module docstring) given ``y`` (N, m):
     a :class:`OneRoadResult`. ``road_var`` (m^2) and ``road_rho`` (per node) are the AR(1)
@@ -352,11 +353,24 @@ def oneroad_smoother(
     prior. ``tol``: relative residual at which the conjugate gradients stop; ``x0``: a
     starting guess of ``theta`` (e.g. a previous solution); ``substeps``: road nodes per
     sample (1: the nodes are the samples' positions); ``interpolation``: of the rear
-    wheel's road between nodes (:func:`oneroad_model`)."""
+    wheel's road between nodes (:func:`oneroad_model`); ``airborne``: (N, 2) bool, each
+    wheel off the road at each sample (:mod:`roadbench.estimation.liftoff`; None or no
+    flag: always on the road)."""
     y = np.asarray(y, float)
     n, m = y.shape
-    model = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps,
-                          interpolation)
+    known = None
+    if airborne is not None and np.any(airborne):
+        from roadbench.estimation.liftoff import contact_scaled, liftoff_model
+
+        if interpolation != "linear":
+            raise ValueError("a known contact state needs interpolation='linear'")
+        model = liftoff_model(vehicle, channels, dt, speed, n, airborne, compliance,
+                              road_filter, substeps)
+        known = model.constant()  # the weight shares' response: data and states
+        y = y - known[0]
+    else:
+        model = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter,
+                              substeps, interpolation)
     road_rho = road_rho ** (1.0 / model.step)  # the prior's correlation per node
     rinv = 1.0 / np.asarray(noise_std, float) ** 2
     bias_std = np.asarray(bias_std, float)
@@ -376,27 +390,42 @@ def oneroad_smoother(
         b[biased] = bb
         return b
 
-    def data_op(theta):
-        z, v0, bb = split(theta)
-        r = model.apply(z, v0, full_b(bb)) * rinv
-        gz, gv, gb = model.adjoint(r)
-        return gz, gv, gb[biased]
-
-    def matvec(theta):
-        z, v0, bb = split(theta)
-        gz, gv, gb = data_op(theta)
-        return np.concatenate([gz + lam_z @ z, gv + p0inv @ v0, gb + binv * bb])
-
+    matvec = _normal_matvec(model, rinv, biased, lam_z, p0inv, binv)
     # right-hand side: A^T R^-1 y + Lambda mu (road prior mean 0, offsets mean 0)
     gz, gv, gb = model.adjoint(y * rinv)
     rhs = np.concatenate([gz, gv + p0inv @ np.asarray(x0_mean, float), gb[biased]])
 
-    precond = _preconditioner(model, matvec, nz, dim, p0inv, binv)
+    if known is None:
+        precond = _preconditioner(model, matvec, nz, dim, p0inv, binv)
+    else:  # the always-on-road model's, scaled to each node's share of wheels on the road
+        plain = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter,
+                              substeps)
+        on_road = _normal_matvec(plain, rinv, biased, lam_z, p0inv, binv)
+        precond = contact_scaled(_preconditioner(plain, on_road, nz, dim, p0inv, binv),
+                                 plain, on_road, model.cfg, lam_z, nz, dim)
     theta, iters, res = _pcg(matvec, rhs, precond, tol, max_iter, x0)
     z, v0, bb = split(theta)
+    states = model.states_at_samples(z, v0)
+    if known is not None:
+        states = states + known[1]
     return OneRoadResult(profile=_rear_profile(model, z, road_filter),
-                         states=model.states_at_samples(z, v0), nodes=z, offsets=full_b(bb),
+                         states=states, nodes=z, offsets=full_b(bb),
                          iterations=iters, residual=res)
+
+
+def _normal_matvec(model, rinv, biased, lam_z, p0inv, binv):
+    """``theta -> (Lambda + A^T R^-1 A) theta`` of ``model`` (theta = [nodes, v0,
+    offsets of the biased channels])."""
+    nz, m = model.n_nodes, model.m
+
+    def matvec(theta):
+        z, v0, bb = theta[:nz], theta[nz:nz + 8], theta[nz + 8:]
+        b = np.zeros(m)
+        b[biased] = bb
+        gz, gv, gb = model.adjoint(model.apply(z, v0, b) * rinv)
+        return np.concatenate([gz + lam_z @ z, gv + p0inv @ v0, gb[biased] + binv * bb])
+
+    return matvec
 
 
 def _preconditioner(model, matvec, nz, dim, p0inv, binv):

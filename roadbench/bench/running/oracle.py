@@ -51,13 +51,29 @@ def oracle_inputs(task: Task, truth: Truth) -> dict:
     }
 
 
-def oneroad_inputs(task: Task, truth: Truth) -> dict:
+def oneroad_inputs(task: Task, truth: Truth, contact: bool = False) -> dict:
     """The true model of a scenario as keyword arguments of ``oneroad_smoother``
-    (version 2): the version-1 truths with the road prior as AR(1) on the nodes."""
+    (version 2): the version-1 truths with the road prior as AR(1) on the nodes;
+    ``contact``: with the drive's true contact state at the task's samples (``airborne``,
+    None for a drive that never lifts off)."""
     kw = oracle_inputs(task, truth)
     prior = kw.pop("prior")
     dx = task.speed * task.dt
-    return kw | {"road_var": prior.variance, "road_rho": float(np.exp(-prior.alpha * dx))}
+    kw |= {"road_var": prior.variance, "road_rho": float(np.exp(-prior.alpha * dx))}
+    if contact:
+        kw["airborne"] = task_airborne(task, truth)
+    return kw
+
+
+def task_airborne(task: Task, truth: Truth) -> np.ndarray | None:
+    """The drive's contact state at the task's window samples, (N, 2) bool (each wheel
+    off the road), or None when no wheel ever leaves it."""
+    air = truth.drive.airborne
+    if air is None or not air.any():
+        return None
+    stride = int(round(task.dt / truth.drive.dt))
+    r0, r1 = task.window
+    return air[::stride][r0:r1]
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:

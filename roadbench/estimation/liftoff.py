@@ -1,0 +1,262 @@
+"""The one-road model with a known contact state: wheels that lift off the road.
+
+With unilateral contact (:mod:`roadbench.physics.contact`) a wheel off the road has no
+tyre force: its equation loses the tyre stiffness and the road input and carries its share
+of the weight, ``-W_i / m_i``. Given *when* each wheel is off the road (the ``airborne``
+mask of a drive, one flag per wheel and sample), the one-road model of
+:mod:`roadbench.estimation.oneroad` becomes a switched linear system with a known affine
+term, and its posterior mean is again the solution of one linear system:
+
+- each step ``k -> k + 1`` is integrated exactly (first-order hold, the rear wheel's kink
+  inside the step included) with the configuration of its first sample ``k`` (front
+  off, rear off, both, neither). A lift-off or landing inside a step is thus placed at
+  the sample before it: the model error is the response to at most one step of the
+  wrong configuration per event;
+- the measurement of sample ``k`` uses the configuration of sample ``k`` (an airborne
+  wheel's acceleration has no road term and the constant ``-W_i / m_i``);
+- the known constants (the weight shares) are the response to ``theta = 0``, which
+  :meth:`LiftoffModel.constant` returns and the smoother subtracts from the data.
+
+A mask with no flag set gives the plain one-road model's matrices, so its posterior mean
+is the same to round-off.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from roadbench.estimation.oneroad import OneRoadModel, _step_matrices, oneroad_model
+from roadbench.physics.contact import _Configurations
+from roadbench.physics.lti import discretize
+from roadbench.physics.vehicle import CHANNELS, HalfCar
+
+__all__ = ["LiftoffModel", "liftoff_model", "configurations", "contact_scaled"]
+
+#: the contact configurations, indexed by ``front_off + 2 * rear_off``
+N_CONFIGS = 4
+
+
+def configurations(vehicle: HalfCar) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(A_c, G_c)`` of each contact configuration of ``vehicle`` (index
+    ``front_off + 2 rear_off``), the simulator's law
+    (:class:`roadbench.physics.contact._Configurations`): ``G_c`` has the columns
+    ``[u_front, u_rear, 1]``, an airborne wheel has no tyre stiffness, no road input and
+    its weight share ``-W_i / m_i`` on the constant column."""
+    a, g = vehicle.state_space()
+    kt = np.array([vehicle.kt1, vehicle.kt2])
+    law = _Configurations(a, g, (2, 3), kt, vehicle.static_axle_loads(), 1.0)
+    return [law.system((not c & 1, not c & 2)) for c in range(N_CONFIGS)]
+
+
+@dataclass
+class LiftoffModel(OneRoadModel):
+    """:class:`~roadbench.estimation.oneroad.OneRoadModel` with a configuration per node
+    (``cfg``, (n,) int) and each configuration's matrices stacked on a first axis of 4:
+    ``Phis``, ``F0s`` .. ``R1s``, ``Cs``, ``Hfs``, ``Hrs``, and the constants ``Kw`` (4, 8)
+    per step and ``Ky`` (4, m) per measurement."""
+
+    cfg: np.ndarray | None = None
+    Phis: np.ndarray | None = None
+    F0s: np.ndarray | None = None
+    F1s: np.ndarray | None = None
+    R0s: np.ndarray | None = None
+    Rms: np.ndarray | None = None
+    R1s: np.ndarray | None = None
+    Cs: np.ndarray | None = None
+    Hfs: np.ndarray | None = None
+    Hrs: np.ndarray | None = None
+    Kw: np.ndarray | None = None
+    Ky: np.ndarray | None = None
+
+    def _inputs(self, z):
+        n = self.n
+        u = self.B @ z
+        return u[:n], u[n:2 * n], u[2 * n:]
+
+    def drive(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The step inputs (N-1, 8) and direct terms (N, m) of the nodes ``z``, constants
+        excluded."""
+        uf, ur, um = self._inputs(z)
+        c0, c = self.cfg[:-1], self.cfg
+        w = (self.F0s[c0] * uf[:-1, None] + self.F1s[c0] * uf[1:, None]
+             + self.R0s[c0] * ur[:-1, None] + self.Rms[c0] * um[:-1, None]
+             + self.R1s[c0] * ur[1:, None])
+        direct = self.Hfs[c] * uf[:, None] + self.Hrs[c] * ur[:, None]
+        return w, direct
+
+    def _measure(self, v, direct):
+        s = self.step
+        c = self.cfg[::s]
+        out = np.empty((c.size, self.m))
+        vs, ds = v[::s], direct[::s]
+        for k in range(N_CONFIGS):
+            at = c == k
+            if at.any():
+                out[at] = vs[at] @ self.Cs[k].T + ds[at]
+        return out
+
+    def states(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """Vehicle states (N, 8) of nodes ``z`` and first state ``v0``, constants
+        excluded."""
+        w, _ = self.drive(z)
+        return _switched_recursion()(self.Phis, self.cfg, np.asarray(v0, float), w)
+
+    def apply(self, z: np.ndarray, v0: np.ndarray, b: np.ndarray | None = None
+              ) -> np.ndarray:
+        """The linear part of the noise-free measurements (N, m): constants excluded
+        (:meth:`constant`)."""
+        w, direct = self.drive(z)
+        v = _switched_recursion()(self.Phis, self.cfg, np.asarray(v0, float), w)
+        out = self._measure(v, direct)
+        return out if b is None else out + b
+
+    def constant(self) -> tuple[np.ndarray, np.ndarray]:
+        """The response to the weight shares alone (``theta = 0``): measurements (N, m)
+        and states (N, 8)."""
+        w = self.Kw[self.cfg[:-1]]
+        v = _switched_recursion()(self.Phis, self.cfg, np.zeros(8), w)
+        s = self.step
+        return self._measure(v, np.zeros((self.n, self.m))) + self.Ky[self.cfg[::s]], v[::s]
+
+    def adjoint(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``A^T r`` of the linear part: on the nodes, the first state, the offsets."""
+        n = self.n
+        if self.step > 1:
+            full = np.zeros((n, r.shape[1]))
+            full[::self.step] = r
+            r = full
+        c, c0 = self.cfg, self.cfg[:-1]
+        g = np.empty((n, 8))
+        for k in range(N_CONFIGS):
+            at = c == k
+            if at.any():
+                g[at] = r[at] @ self.Cs[k]
+        mu = _switched_adjoint()(self.Phis, self.cfg, g)
+        nxt = mu[1:]
+        du = np.zeros(3 * n)
+        du[:n] = np.einsum("km,km->k", r, self.Hfs[c])
+        du[n:2 * n] = np.einsum("km,km->k", r, self.Hrs[c])
+        du[:n - 1] += np.einsum("ki,ki->k", nxt, self.F0s[c0])
+        du[1:n] += np.einsum("ki,ki->k", nxt, self.F1s[c0])
+        du[n:2 * n - 1] += np.einsum("ki,ki->k", nxt, self.R0s[c0])
+        du[2 * n:3 * n - 1] += np.einsum("ki,ki->k", nxt, self.Rms[c0])
+        du[n + 1:2 * n] += np.einsum("ki,ki->k", nxt, self.R1s[c0])
+        return self.B.T @ du, mu[0], r.sum(axis=0)
+
+
+def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples: int,
+                  airborne: np.ndarray, compliance: float = 0.0,
+                  road_filter: np.ndarray | None = None, substeps: int = 1) -> LiftoffModel:
+    """The :class:`LiftoffModel` of ``vehicle`` (arguments as
+    :func:`~roadbench.estimation.oneroad.oneroad_model`, linear interpolation of the rear
+    road) with ``airborne`` (n_samples, 2) bool: each wheel off the road at each sample."""
+    air = np.asarray(airborne, bool)
+    if air.shape != (int(n_samples), 2):
+        raise ValueError(f"airborne must be ({n_samples}, 2), got {air.shape}")
+    base = oneroad_model(vehicle, channels, dt, speed, n_samples, compliance, road_filter,
+                         substeps)
+    c = float(compliance)
+    veh = vehicle.replace(kt1=vehicle.kt1 / (1.0 + vehicle.kt1 * c),
+                          kt2=vehicle.kt2 / (1.0 + vehicle.kt2 * c))
+    step = base.step
+    h = dt / step
+    frac = base.delay - np.floor(base.delay + 1e-9)
+    frac = 0.0 if frac < 1e-9 else frac
+    cm, hm = veh.measurement(list(channels))
+    mats = {k: [] for k in ("Phis", "F0s", "F1s", "R0s", "Rms", "R1s", "Cs", "Hfs", "Hrs",
+                            "Kw", "Ky")}
+    for ac, gc in configurations(veh):
+        for key, val in zip(("Phis", "F0s", "F1s", "R0s", "Rms", "R1s"),
+                            _step_matrices(ac, gc[:, :2], h, frac), strict=True):
+            mats[key].append(val)
+        _, k0, k1 = discretize(ac, gc[:, 2:], h, hold="foh")
+        mats["Kw"].append((k0 + k1)[:, 0])
+        cc, hh, ky = cm.copy(), hm.copy(), np.zeros(len(channels))
+        for j, name in enumerate(channels):
+            kind, idx = CHANNELS[name]
+            if kind == "acc":
+                cc[j], hh[j], ky[j] = ac[idx], gc[idx, :2], gc[idx, 2]
+        mats["Cs"].append(cc)
+        mats["Hfs"].append(hh[:, 0])
+        mats["Hrs"].append(hh[:, 1])
+        mats["Ky"].append(ky)
+    cfg = (air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64))
+    cfg = np.repeat(cfg, step)[:base.n]
+    fields = {f: getattr(base, f) for f in OneRoadModel.__dataclass_fields__}
+    return LiftoffModel(**fields, cfg=cfg, **{k: np.array(v) for k, v in mats.items()})
+
+
+def contact_scaled(precond, plain, on_road, cfg, lam_z, nz, dim):
+    """``precond`` (of the always-on-road model) scaled on the node block as
+    ``S^-1 P S^-1``, ``S_j^2`` the ratio of node ``j``'s approximate diagonal with and
+    without lift-off: its prior plus the data's share of the wheels on the road when
+    they read it (each wheel half the always-on-road data diagonal)."""
+    n = plain.n
+    on_f = (cfg & 1) == 0
+    on_r = (cfg & 2) == 0
+    bf, br = plain.B[:n], plain.B[n:2 * n]
+    seen = 0.5 * (bf.T @ on_f.astype(float) + br.T @ on_r.astype(float))
+    every = 0.5 * (bf.T @ np.ones(n) + br.T @ np.ones(n))
+    c = nz // 2
+    e = np.zeros(dim)
+    e[c] = 1.0
+    prior = lam_z.diagonal()
+    data = max(float(on_road(e)[c]) - prior[c], 0.0)
+    s_inv = np.ones(dim)
+    s_inv[:nz] = np.sqrt((prior + data * every) / (prior + data * seen))
+
+    def apply(r):
+        return s_inv * precond(s_inv * r)
+
+    return apply
+
+
+# --------------------------------------------------------------------------- kernels
+def _rec_sw(Phis, cfg, v0, w):
+    n = w.shape[0] + 1
+    s = v0.size
+    v = np.empty((n, s))
+    for i in range(s):
+        v[0, i] = v0[i]
+    for k in range(n - 1):
+        c = cfg[k]
+        for i in range(s):
+            acc = w[k, i]
+            for j in range(s):
+                acc += Phis[c, i, j] * v[k, j]
+            v[k + 1, i] = acc
+    return v
+
+
+def _adj_sw(Phis, cfg, g):
+    n, s = g.shape
+    mu = np.empty((n, s))
+    for i in range(s):
+        mu[n - 1, i] = g[n - 1, i]
+    for k in range(n - 2, -1, -1):
+        c = cfg[k]
+        for i in range(s):
+            acc = g[k, i]
+            for j in range(s):
+                acc += Phis[c, j, i] * mu[k + 1, j]
+            mu[k, i] = acc
+    return mu
+
+
+@functools.cache
+def _switched_recursion():
+    from roadbench.estimation._kernels import _numba
+
+    nb = _numba()
+    return _rec_sw if nb is None else nb.njit(cache=True)(_rec_sw)
+
+
+@functools.cache
+def _switched_adjoint():
+    from roadbench.estimation._kernels import _numba
+
+    nb = _numba()
+    return _adj_sw if nb is None else nb.njit(cache=True)(_adj_sw)
