@@ -401,8 +401,9 @@ def oneroad_smoother(
         plain = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter,
                               substeps)
         on_road = _normal_matvec(plain, rinv, biased, lam_z, p0inv, binv)
-        precond = contact_scaled(_preconditioner(plain, on_road, nz, dim, p0inv, binv),
-                                 plain, on_road, model.cfg, lam_z, nz, dim)
+        precond = contact_scaled(
+            _preconditioner(plain, on_road, nz, dim, p0inv, binv, block_matvec=matvec),
+            plain, on_road, model.cfg, lam_z, nz, dim)
     theta, iters, res = _pcg(matvec, rhs, precond, tol, max_iter, x0)
     z, v0, bb = split(theta)
     states = model.states_at_samples(z, v0)
@@ -428,9 +429,9 @@ def _normal_matvec(model, rinv, biased, lam_z, p0inv, binv):
     return matvec
 
 
-def _preconditioner(model, matvec, nz, dim, p0inv, binv):
+def _preconditioner(model, matvec, nz, dim, p0inv, binv, block_matvec=None):
     """Block-diagonal: a (block-)circulant of the node block and the exact diagonal blocks
-    of ``v_0`` and offsets. The node block is shift-invariant in its interior with the
+    of ``v_0`` and offsets (those of ``block_matvec`` if given). The node block is shift-invariant in its interior with the
     period ``M = model.step`` (one measured node in M): its kernels, the columns of M
     consecutive middle nodes, give an M x M matrix per frequency of the polyphase
     components (M = 1: a plain circulant), inverted by FFT."""
@@ -467,7 +468,7 @@ def _preconditioner(model, matvec, nz, dim, p0inv, binv):
         for i in range(size):
             ei = np.zeros(dim)
             ei[start + i] = 1.0
-            mat[:, i] = matvec(ei)[start:start + size]
+            mat[:, i] = (block_matvec or matvec)(ei)[start:start + size]
         blocks.append(np.linalg.inv(0.5 * (mat + mat.T)))
 
     def apply(r):
