@@ -431,8 +431,9 @@ def _normal_matvec(model, rinv, biased, lam_z, p0inv, binv):
 
 def _preconditioner(model, matvec, nz, dim, p0inv, binv, block_matvec=None):
     """Block-diagonal: a (block-)circulant of the node block and the exact diagonal blocks
-    of ``v_0`` and offsets (those of ``block_matvec`` if given). The node block is shift-invariant in its interior with the
-    period ``M = model.step`` (one measured node in M): its kernels, the columns of M
+    of ``v_0`` and offsets (those of ``block_matvec`` if given). The node block is
+    shift-invariant in its interior with the period ``M = model.step`` (one measured node
+    in M): its kernels, the columns of M
     consecutive middle nodes, give an M x M matrix per frequency of the polyphase
     components (M = 1: a plain circulant), inverted by FFT."""
     M = model.step

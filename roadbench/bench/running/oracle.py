@@ -66,14 +66,18 @@ def oneroad_inputs(task: Task, truth: Truth, contact: bool = False) -> dict:
 
 
 def task_airborne(task: Task, truth: Truth) -> np.ndarray | None:
-    """The drive's contact state at the task's window samples, (N, 2) bool (each wheel
-    off the road), or None when no wheel ever leaves it."""
+    """The drive's contact state on the task's samples, (N, 2) bool: each wheel off the
+    road over most of the step that starts at the sample (a decimating grade's step holds
+    several simulation steps), or None when no wheel ever leaves it."""
     air = truth.drive.airborne
     if air is None or not air.any():
         return None
     stride = int(round(task.dt / truth.drive.dt))
     r0, r1 = task.window
-    return air[::stride][r0:r1]
+    fine = air[r0 * stride:r1 * stride]
+    pad = (r1 - r0) * stride - fine.shape[0]  # the last step runs past the drive
+    fine = np.concatenate([fine, np.repeat(fine[-1:], pad, axis=0)])
+    return fine.reshape(r1 - r0, stride, 2).mean(axis=1) > 0.5
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
