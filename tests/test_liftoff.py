@@ -202,3 +202,22 @@ def test_the_known_contact_state_recovers_the_road_of_a_drive_that_lifts_off():
                                    airborne=drive.airborne[i0:], **kw).profile)
     plain = nrmse(oneroad_smoother(drive.vehicle, y, ch, drive.dt, 25.0, **kw).profile)
     assert known < 5e-4 and known < 0.05 * plain, (known, plain)
+
+
+def test_a_decimated_steps_contact_state_is_that_of_most_of_its_simulation_steps():
+    from types import SimpleNamespace
+
+    from roadbench.bench.running.oracle import task_airborne
+
+    rng = np.random.default_rng(5)
+    air = rng.random((203, 2)) < 0.3
+    truth = SimpleNamespace(drive=SimpleNamespace(airborne=air, dt=0.0005))
+    task = SimpleNamespace(dt=0.002, window=(3, 51))  # stride 4; the last step runs past
+    got = task_airborne(task, truth)
+    want = np.zeros((48, 2), bool)
+    for k in range(48):
+        for w in range(2):
+            steps = [air[min(i, air.shape[0] - 1), w] for i in range(4 * (3 + k), 4 * (4 + k))]
+            want[k, w] = sum(steps) > 2
+    np.testing.assert_array_equal(got, want)
+    assert task_airborne(task, SimpleNamespace(drive=SimpleNamespace(airborne=None))) is None
