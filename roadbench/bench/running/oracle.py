@@ -51,13 +51,33 @@ def oracle_inputs(task: Task, truth: Truth) -> dict:
     }
 
 
-def oneroad_inputs(task: Task, truth: Truth) -> dict:
+def oneroad_inputs(task: Task, truth: Truth, contact: bool = False) -> dict:
     """The true model of a scenario as keyword arguments of ``oneroad_smoother``
-    (version 2): the version-1 truths with the road prior as AR(1) on the nodes."""
+    (version 2): the version-1 truths with the road prior as AR(1) on the nodes;
+    ``contact``: with the drive's true contact state at the task's samples (``airborne``,
+    None for a drive that never lifts off)."""
     kw = oracle_inputs(task, truth)
     prior = kw.pop("prior")
     dx = task.speed * task.dt
-    return kw | {"road_var": prior.variance, "road_rho": float(np.exp(-prior.alpha * dx))}
+    kw |= {"road_var": prior.variance, "road_rho": float(np.exp(-prior.alpha * dx))}
+    if contact:
+        kw["airborne"] = task_airborne(task, truth)
+    return kw
+
+
+def task_airborne(task: Task, truth: Truth) -> np.ndarray | None:
+    """The drive's contact state on the task's samples, (N, 2) bool: each wheel off the
+    road over most of the step that starts at the sample (a decimating grade's step holds
+    several simulation steps), or None when no wheel ever leaves it."""
+    air = truth.drive.airborne
+    if air is None or not air.any():
+        return None
+    stride = int(round(task.dt / truth.drive.dt))
+    r0, r1 = task.window
+    fine = air[r0 * stride:r1 * stride]
+    pad = (r1 - r0) * stride - fine.shape[0]  # the last step runs past the drive
+    fine = np.concatenate([fine, np.repeat(fine[-1:], pad, axis=0)])
+    return fine.reshape(r1 - r0, stride, 2).mean(axis=1) > 0.5
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
