@@ -14,7 +14,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from roadbench.estimation.liftoff import configurations, liftoff_model
+from roadbench.estimation.liftoff import configurations, liftoff_model, liftoff_smoother
 from roadbench.estimation.oneroad import oneroad_model, oneroad_smoother
 from roadbench.physics.vehicle import CHANNELS as KINDS
 from roadbench.physics.vehicle import HalfCar
@@ -155,7 +155,7 @@ def test_the_smoother_with_lift_off_equals_the_dense_conditional_mean():
     y = (Gfull @ theta + const).reshape(N, m) + rng.standard_normal((N, m)) * noise
     S = Gfull @ cov @ Gfull.T + np.diag(np.tile(noise**2, N))
     post = mu + cov @ Gfull.T @ np.linalg.solve(S, y.ravel() - const - Gfull @ mu)
-    res = oneroad_smoother(veh, y, CHANNELS, DT, SPEED, road_var=var, road_rho=rho,
+    res = liftoff_smoother(veh, y, CHANNELS, DT, SPEED, road_var=var, road_rho=rho,
                            noise_std=noise, bias_std=bias_std, x0_mean=x0_mean, x0_cov=p0,
                            compliance=comp, tol=1e-14, airborne=air)
     scale = np.abs(post[:nz]).max()
@@ -198,7 +198,7 @@ def test_the_known_contact_state_recovers_the_road_of_a_drive_that_lifts_off():
         err = (profile - true) - (profile - true).mean(axis=0)
         return float(np.sqrt(np.mean(err**2)) / np.std(true))
 
-    known = nrmse(oneroad_smoother(drive.vehicle, y, ch, drive.dt, 25.0,
+    known = nrmse(liftoff_smoother(drive.vehicle, y, ch, drive.dt, 25.0,
                                    airborne=drive.airborne[i0:], **kw).profile)
     plain = nrmse(oneroad_smoother(drive.vehicle, y, ch, drive.dt, 25.0, **kw).profile)
     assert known < 5e-4 and known < 0.05 * plain, (known, plain)

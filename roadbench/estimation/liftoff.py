@@ -28,12 +28,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roadbench.estimation.oneroad import OneRoadModel, _step_matrices, oneroad_model
+from roadbench.estimation.oneroad import (
+    OneRoadModel,
+    OneRoadResult,
+    _normal_matvec,
+    _preconditioner,
+    _step_matrices,
+    oneroad_model,
+    oneroad_smoother,
+    posterior_mean,
+)
 from roadbench.physics.contact import _Configurations
 from roadbench.physics.lti import discretize
 from roadbench.physics.vehicle import CHANNELS, HalfCar
 
-__all__ = ["LiftoffModel", "liftoff_model", "configurations", "contact_scaled"]
+__all__ = ["LiftoffModel", "liftoff_model", "liftoff_smoother", "configurations",
+           "contact_scaled"]
 
 #: the contact configurations, indexed by ``front_off + 2 * rear_off``
 N_CONFIGS = 4
@@ -187,6 +197,41 @@ def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples
     cfg = np.repeat(cfg, step)[:base.n]
     fields = {f: getattr(base, f) for f in OneRoadModel.__dataclass_fields__}
     return LiftoffModel(**fields, cfg=cfg, **{k: np.array(v) for k, v in mats.items()})
+
+
+def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed: float,
+                     road_var: float, road_rho: float, noise_std: np.ndarray,
+                     bias_std: np.ndarray, x0_mean: np.ndarray, x0_cov: np.ndarray,
+                     airborne: np.ndarray | None = None, compliance: float = 0.0,
+                     road_filter: np.ndarray | None = None, tol: float = 1e-11,
+                     max_iter: int = 3000, x0: np.ndarray | None = None,
+                     substeps: int = 1) -> OneRoadResult:
+    """The posterior mean of the one-road model with the contact state ``airborne``
+    ((N, 2) bool, each wheel off the road at each sample; None or no flag: the plain
+    :func:`~roadbench.estimation.oneroad.oneroad_smoother`), arguments as that function's
+    (linear interpolation of the rear road): a
+    :class:`~roadbench.estimation.oneroad.OneRoadResult`, its states with the weight
+    shares' response."""
+    y = np.asarray(y, float)
+    kw = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std, bias_std=bias_std,
+              x0_mean=x0_mean, x0_cov=x0_cov, tol=tol, max_iter=max_iter, x0=x0)
+    if airborne is None or not np.any(airborne):
+        return oneroad_smoother(vehicle, y, channels, dt, speed, compliance=compliance,
+                                road_filter=road_filter, substeps=substeps, **kw)
+    n = y.shape[0]
+    model = liftoff_model(vehicle, channels, dt, speed, n, airborne, compliance, road_filter,
+                          substeps)
+    plain = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps)
+
+    def precond(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim):
+        # the always-on-road model's, scaled to each node's share of wheels on the road
+        on_road = _normal_matvec(plain, rinv, biased, lam_z, p0inv, binv)
+        return contact_scaled(
+            _preconditioner(plain, on_road, nz, dim, p0inv, binv, block_matvec=matvec),
+            plain, on_road, model.cfg, lam_z, nz, dim)
+
+    return posterior_mean(model, y, road_filter=road_filter, known=model.constant(),
+                          preconditioner=precond, **kw)
 
 
 def contact_scaled(precond, plain, on_road, cfg, lam_z, nz, dim):

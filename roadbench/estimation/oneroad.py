@@ -344,7 +344,6 @@ def oneroad_smoother(
     x0: np.ndarray | None = None,
     substeps: int = 1,
     interpolation: str = "linear",
-    airborne: np.ndarray | None = None,
 ) -> OneRoadResult:
     """The posterior mean of the one-road model (module docstring) given ``y`` (N, m):
     a :class:`OneRoadResult`. ``road_var`` (m^2) and ``road_rho`` (per node) are the AR(1)
@@ -353,65 +352,57 @@ def oneroad_smoother(
     prior. ``tol``: relative residual at which the conjugate gradients stop; ``x0``: a
     starting guess of ``theta`` (e.g. a previous solution); ``substeps``: road nodes per
     sample (1: the nodes are the samples' positions); ``interpolation``: of the rear
-    wheel's road between nodes (:func:`oneroad_model`); ``airborne``: (N, 2) bool, each
-    wheel off the road at each sample (:mod:`roadbench.estimation.liftoff`; None or no
-    flag: always on the road)."""
+    wheel's road between nodes (:func:`oneroad_model`). A known contact state (wheels off
+    the road): :func:`roadbench.estimation.liftoff.liftoff_smoother`."""
     y = np.asarray(y, float)
-    n, m = y.shape
-    known = None
-    if airborne is not None and np.any(airborne):
-        from roadbench.estimation.liftoff import contact_scaled, liftoff_model
+    model = oneroad_model(vehicle, channels, dt, speed, y.shape[0], compliance, road_filter,
+                          substeps, interpolation)
+    return posterior_mean(model, y, road_var, road_rho, noise_std, bias_std, x0_mean, x0_cov,
+                          road_filter=road_filter, tol=tol, max_iter=max_iter, x0=x0)
 
-        if interpolation != "linear":
-            raise ValueError("a known contact state needs interpolation='linear'")
-        model = liftoff_model(vehicle, channels, dt, speed, n, airborne, compliance,
-                              road_filter, substeps)
-        known = model.constant()  # the weight shares' response: data and states
+
+def posterior_mean(model: OneRoadModel, y: np.ndarray, road_var: float, road_rho: float,
+                   noise_std: np.ndarray, bias_std: np.ndarray, x0_mean: np.ndarray,
+                   x0_cov: np.ndarray, road_filter: np.ndarray | None = None,
+                   tol: float = 1e-11, max_iter: int = 3000, x0: np.ndarray | None = None,
+                   known: tuple[np.ndarray, np.ndarray] | None = None,
+                   preconditioner=None) -> OneRoadResult:
+    """The posterior mean of ``model`` (a :class:`OneRoadModel` or one with the same
+    ``apply``/``adjoint``/``states_at_samples``) given ``y`` (N, m); arguments as
+    :func:`oneroad_smoother`. ``known``: the model's known affine part (data (N, m),
+    states (N, 8)), subtracted from ``y`` and added to the states; ``preconditioner``:
+    ``f(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim) -> apply`` (None: the
+    circulant of :func:`_preconditioner`)."""
+    y = np.asarray(y, float)
+    m = y.shape[1]
+    if known is not None:
         y = y - known[0]
-    else:
-        model = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter,
-                              substeps, interpolation)
     road_rho = road_rho ** (1.0 / model.step)  # the prior's correlation per node
     rinv = 1.0 / np.asarray(noise_std, float) ** 2
     bias_std = np.asarray(bias_std, float)
     biased = np.flatnonzero(bias_std > 0)
-    nb = biased.size
     nz = model.n_nodes
     lam_z = ar1_precision(nz, road_rho, road_var)
     p0inv = np.linalg.inv(np.asarray(x0_cov, float))
     binv = 1.0 / bias_std[biased] ** 2
-    dim = nz + 8 + nb
-
-    def split(theta):
-        return theta[:nz], theta[nz:nz + 8], theta[nz + 8:]
-
-    def full_b(bb):
-        b = np.zeros(m)
-        b[biased] = bb
-        return b
-
+    dim = nz + 8 + biased.size
     matvec = _normal_matvec(model, rinv, biased, lam_z, p0inv, binv)
     # right-hand side: A^T R^-1 y + Lambda mu (road prior mean 0, offsets mean 0)
     gz, gv, gb = model.adjoint(y * rinv)
     rhs = np.concatenate([gz, gv + p0inv @ np.asarray(x0_mean, float), gb[biased]])
-
-    if known is None:
+    if preconditioner is None:
         precond = _preconditioner(model, matvec, nz, dim, p0inv, binv)
-    else:  # the always-on-road model's, scaled to each node's share of wheels on the road
-        plain = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter,
-                              substeps)
-        on_road = _normal_matvec(plain, rinv, biased, lam_z, p0inv, binv)
-        precond = contact_scaled(
-            _preconditioner(plain, on_road, nz, dim, p0inv, binv, block_matvec=matvec),
-            plain, on_road, model.cfg, lam_z, nz, dim)
+    else:
+        precond = preconditioner(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim)
     theta, iters, res = _pcg(matvec, rhs, precond, tol, max_iter, x0)
-    z, v0, bb = split(theta)
+    z, v0, bb = theta[:nz], theta[nz:nz + 8], theta[nz + 8:]
+    b = np.zeros(m)
+    b[biased] = bb
     states = model.states_at_samples(z, v0)
     if known is not None:
         states = states + known[1]
-    return OneRoadResult(profile=_rear_profile(model, z, road_filter),
-                         states=states, nodes=z, offsets=full_b(bb),
-                         iterations=iters, residual=res)
+    return OneRoadResult(profile=_rear_profile(model, z, road_filter), states=states,
+                         nodes=z, offsets=b, iterations=iters, residual=res)
 
 
 def _normal_matvec(model, rinv, biased, lam_z, p0inv, binv):

@@ -55,7 +55,8 @@ def oneroad_inputs(task: Task, truth: Truth, contact: bool = False) -> dict:
     """The true model of a scenario as keyword arguments of ``oneroad_smoother``
     (version 2): the version-1 truths with the road prior as AR(1) on the nodes;
     ``contact``: with the drive's true contact state at the task's samples (``airborne``,
-    None for a drive that never lifts off)."""
+    None for a drive that never lifts off), the keyword arguments of
+    :func:`roadbench.estimation.liftoff.liftoff_smoother`."""
     kw = oracle_inputs(task, truth)
     prior = kw.pop("prior")
     dx = task.speed * task.dt
