@@ -14,6 +14,12 @@ road, so the figures are per scenario (a study, not a test).
     python docs/ceiling_diagnosis.py --public leaderboard/runs/standard-w3 \\
         w3-A-v10-n0-u8-escort-ideal-s0 w3-C-v25-n5-u8-vbitruck-lab-s1 ...
     python docs/ceiling_diagnosis.py --public leaderboard/runs/standard-w3 --tabulate
+    python docs/ceiling_diagnosis.py --public leaderboard/runs/standard-w3 --contact
+
+``--contact``: on every drive of the store (or of the ids given) with a wheel off the road,
+the oracle's nRMSE without and with the true contact state
+(:func:`roadbench.estimation.liftoff.liftoff_smoother`), whether its solve converged, and
+the counts of scenarios where the best built-in is more than 5 % below each.
 """
 
 from __future__ import annotations
@@ -138,13 +144,58 @@ def tabulate(store: str) -> None:
         print(f"| {'yes' if lift else 'no'} | {grade} | {noise} | {n} | {size} |")
 
 
+def contact(store: str, ids: list[str]) -> None:
+    """The oracle without and with the contact state on the lift-off drives of ``ids``
+    (default: every scenario of ``store``), against the store's best built-in."""
+    from roadbench.bench.reporting.leaderboard import load_results
+    from roadbench.bench.running.oracle import task_airborne
+    from roadbench.estimation.liftoff import liftoff_smoother
+    from roadbench.scenarios.cache import DriveCache
+
+    best = best_public(store)
+    df = load_results(store)
+    ids = ids or sorted(df["scenario"].unique())
+    cache = DriveCache()
+    print("| scenario | airborne | oracle nRMSE | with the contact state | converged | best |")
+    print("|---|---|---|---|---|---|")
+    counts = {"converged": [0, 0, 0], "not converged": [0, 0, 0]}
+    for sid in ids:
+        task, truth = task_module.make_task(Scenario.parse(sid), cache)
+        if task_airborne(task, truth) is None:
+            continue
+        nr = []
+        for with_state in (False, True):
+            kw = oneroad_inputs(task, truth, contact=with_state)
+            res = (liftoff_smoother if with_state else oneroad_smoother)(y=task.y(), **kw)
+            est = Estimate(profile=res.profile, parameters=dict(truth.parameters))
+            nr.append(float(score(task, truth, est)["nrmse"]))
+        ok = res.residual < 1e-9
+        b = best.get(sid, ("", float("nan")))[1]
+        c = counts["converged" if ok else "not converged"]
+        c[0] += 1
+        c[1] += b < nr[0] / 1.05
+        c[2] += b < nr[1] / 1.05
+        print(f"| `{sid}` | {airborne_share(truth):.3f} | {nr[0]:.3g} | {nr[1]:.3g} | "
+              f"{'yes' if ok else 'no'} | {b:.3g} |", flush=True)
+    for name, (n, before, after) in counts.items():
+        print(f"{name}: {n} drives; a built-in > 5 % below the oracle on {before}, "
+              f"below it with the contact state on {after}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenarios", nargs="*", help="world-3 scenario ids")
     ap.add_argument("--public", metavar="STORE", help="a public results store of the ids")
     ap.add_argument("--tabulate", action="store_true",
                     help="count the beaten scenarios of --public by grade, noise, lift-off")
+    ap.add_argument("--contact", action="store_true",
+                    help="the oracle with and without the contact state on lift-off drives")
     args = ap.parse_args()
+    if args.contact:
+        if not args.public:
+            ap.error("--contact needs --public STORE")
+        contact(args.public, args.scenarios)
+        return
     if args.tabulate:
         if not args.public:
             ap.error("--tabulate needs --public STORE")
