@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -139,15 +140,17 @@ def test_hidden_drives_are_never_cached(key, tmp_path):
 
 # ----------------------------------------------------------------------------- the battery
 def _sandbox_reason() -> str | None:
+    """Why a hidden run cannot be made here (None: it can): no bubblewrap, or as root a
+    worker user who cannot reach this interpreter (the sandbox's server drops to it)."""
     from roadbench.bench.running.worker import SandboxError, check_sandbox
 
-    if os.geteuid() != 0:
-        return ("hidden runs are sandboxed by running workers as an unprivileged user, which "
-                "needs root (README 'Security model')")
-    try:
-        check_sandbox()
-    except SandboxError as exc:
-        return str(exc)
+    if shutil.which("bwrap") is None:
+        return "hidden runs need bubblewrap (apt-get install bubblewrap; docs/security.md)"
+    if os.geteuid() == 0:
+        try:
+            check_sandbox()
+        except SandboxError as exc:
+            return str(exc)
     return None
 
 
