@@ -18,7 +18,12 @@ term, and its posterior mean is again the solution of one linear system:
   :meth:`LiftoffModel.constant` returns and the smoother subtracts from the data.
 
 A mask with no flag set gives the plain one-road model's matrices, so its posterior mean
-is the same to round-off.
+is the same to round-off. :func:`liftoff_smoother` solves it by the one-road
+model's conjugate gradients (:func:`~roadbench.estimation.oneroad.posterior_mean`), its
+circulant preconditioner scaled to each road node's share of wheels on the road
+(:func:`contact_scaled`). With long stretches of road under neither wheel next to near
+noise-free data the system is ill-conditioned beyond what that preconditioner bridges:
+check ``OneRoadResult.residual``.
 """
 
 from __future__ import annotations
