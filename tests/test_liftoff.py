@@ -108,11 +108,14 @@ def test_without_lift_off_the_switched_map_is_the_one_road_map():
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
-@pytest.mark.parametrize("substeps", [1, 2])
-def test_the_adjoint_is_the_transpose_of_the_map(substeps):
+@pytest.mark.parametrize(("substeps", "filtered"), [(1, False), (2, False), (2, True)])
+def test_the_adjoint_is_the_transpose_of_the_map(substeps, filtered):
     rng = np.random.default_rng(3)
-    model = liftoff_model(_vehicle(), CHANNELS, DT, SPEED, N, _mask(N), 4e-9,
-                          substeps=substeps)
+    taps = scipy.signal.firwin(20 * substeps + 1, 1 / substeps) if filtered else None
+    air = _mask(N) if not filtered else np.repeat(_mask(N + 20), substeps, axis=0)[
+        :(N + 19) * substeps + 1]
+    model = liftoff_model(_vehicle(), CHANNELS, DT, SPEED, N, air, 4e-9,
+                          substeps=substeps, measure_filter=taps)
     z = rng.standard_normal(model.n_nodes)
     v0 = rng.standard_normal(8)
     b = rng.standard_normal(len(CHANNELS))
@@ -123,7 +126,11 @@ def test_the_adjoint_is_the_transpose_of_the_map(substeps):
     assert abs(lhs - rhs) <= 1e-10 * abs(lhs)
 
 
-def test_the_smoother_with_lift_off_equals_the_dense_conditional_mean():
+@pytest.mark.parametrize(("solver", "max_iter", "used"), [
+    ("cg", 3000, "cg"), ("dense", 3000, "dense"),
+    ("auto", 2, "dense"),  # the conjugate gradients stopped far from tol: the dense solve
+])
+def test_the_smoother_with_lift_off_equals_the_dense_conditional_mean(solver, max_iter, used):
     rng = np.random.default_rng(4)
     veh, comp = _vehicle(), 4e-9
     air = _mask(N)
@@ -157,7 +164,9 @@ def test_the_smoother_with_lift_off_equals_the_dense_conditional_mean():
     post = mu + cov @ Gfull.T @ np.linalg.solve(S, y.ravel() - const - Gfull @ mu)
     res = liftoff_smoother(veh, y, CHANNELS, DT, SPEED, road_var=var, road_rho=rho,
                            noise_std=noise, bias_std=bias_std, x0_mean=x0_mean, x0_cov=p0,
-                           compliance=comp, tol=1e-14, airborne=air)
+                           compliance=comp, tol=1e-14, airborne=air, solver=solver,
+                           max_iter=max_iter)
+    assert res.solver == used
     scale = np.abs(post[:nz]).max()
     np.testing.assert_allclose(res.nodes, post[:nz], rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(res.offsets[biased], post[nz + 8:], rtol=1e-7)
@@ -221,3 +230,48 @@ def test_a_decimated_steps_contact_state_is_that_of_most_of_its_simulation_steps
             want[k, w] = sum(steps) > 2
     np.testing.assert_array_equal(got, want)
     assert task_airborne(task, SimpleNamespace(drive=SimpleNamespace(airborne=None))) is None
+
+
+@pytest.mark.ci
+@pytest.mark.parametrize("q", [2, 20])
+def test_a_decimating_sensors_samples_are_the_filtered_model_steps(q):
+    # the simulator's unilateral drive, its clean channels decimated by
+    # scipy.signal.decimate (zero-phase FIR, as the sensor grades do); the model on the
+    # simulation steps, each in the drive's contact state at its first sample, through the
+    # same FIR, from the true road and state:
+    # - before the first lift-off the decimated samples to round-off (1e-11 of the peak);
+    # - with the events, to their placement at a simulation step (the simulator locates
+    #   them inside it): measured 2.7e-3 of a channel's peak at most, for q = 2 and 20;
+    # - the contact state of each decimated sample (most of its steps) instead: 13x (q = 2)
+    #   and 61x (q = 20) further off (measured 3.6e-2 and 1.7e-1)
+    from roadbench.physics.sensors import clean_channels
+    from roadbench.physics.simulator import simulate
+
+    drive = simulate(road_class="C", speed=25.0, seed=4, contact="unilateral", coupled=False)
+    ch = ["acc_body", "acc_pitch", "acc_front", "acc_rear", "disp_front", "disp_rear"]
+    y_all = scipy.signal.decimate(clean_channels(drive, ch), q, ftype="fir",
+                                  zero_phase=True, axis=0)
+    taps = scipy.signal.firwin(20 * q + 1, 1.0 / q, window="hamming")  # decimate's own
+    k0, K, h = 7600 // q, 2800 // q, 10  # simulation steps 7600-10400
+    y = y_all[k0:k0 + K]
+    j0 = (k0 - h) * q  # the model's first step: h samples before the first measured one
+    n_steps = (K - 1 + 2 * h) * q + 1
+    air = drive.airborne[j0:j0 + n_steps]
+    assert air.any(axis=0).all()  # both wheels lift off
+    model = liftoff_model(drive.vehicle, ch, drive.dt * q, 25.0, K, air, substeps=q,
+                          measure_filter=taps)
+    z = drive.roughness[np.arange(model.n_nodes) - model.offset + j0, 0]
+    pred = model.apply(z, drive.states[j0]) + model.constant()[0]
+    peak = np.abs(y).max(axis=0)
+    first = int(np.flatnonzero(air.any(axis=1))[0])  # model step of the first lift-off
+    before = (np.arange(K) + 2 * h) * q < first  # samples whose FIR ends before it
+    assert before.sum() > 10
+    np.testing.assert_array_less(np.abs(pred - y)[before].max(axis=0), 1e-11 * peak)
+    fine = (np.abs(pred - y).max(axis=0) / peak).max()
+    assert fine < 5e-3
+    coarse_air = air[:-1].reshape(-1, q, 2).mean(axis=1) > 0.5
+    coarse_air = np.repeat(np.vstack([coarse_air, coarse_air[-1:]]), q, axis=0)[:n_steps]
+    coarse = liftoff_model(drive.vehicle, ch, drive.dt * q, 25.0, K, coarse_air,
+                           substeps=q, measure_filter=taps)
+    off = coarse.apply(z, drive.states[j0]) + coarse.constant()[0]
+    assert (np.abs(off - y).max(axis=0) / peak).max() > 5 * fine

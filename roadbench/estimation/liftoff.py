@@ -22,8 +22,11 @@ is the same to round-off. :func:`liftoff_smoother` solves it by the one-road
 model's conjugate gradients (:func:`~roadbench.estimation.oneroad.posterior_mean`), its
 circulant preconditioner scaled to each road node's share of wheels on the road
 (:func:`contact_scaled`). With long stretches of road under neither wheel next to near
-noise-free data the system is ill-conditioned beyond what that preconditioner bridges:
-check ``OneRoadResult.residual``.
+noise-free data the system is ill-conditioned beyond what that preconditioner bridges
+(condition numbers up to 1e16 measured on world 3's truck, where the conjugate gradients
+stop at a relative residual near 1e-5 and a meaningless solution); there the default
+``solver="auto"`` builds the matrix and solves it by Cholesky (``OneRoadResult.solver`` is
+then ``"dense"``; its residual is that of the solution returned).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 
 from roadbench.estimation.oneroad import (
     OneRoadModel,
@@ -85,6 +89,12 @@ class LiftoffModel(OneRoadModel):
     Hrs: np.ndarray | None = None
     Kw: np.ndarray | None = None
     Ky: np.ndarray | None = None
+    rows: np.ndarray | None = None
+    D: scipy.sparse.csr_matrix | None = None
+
+    def sample_rows(self) -> np.ndarray:
+        """The model steps of the measured samples (their own positions)."""
+        return self.rows
 
     def _inputs(self, z):
         n = self.n
@@ -102,16 +112,20 @@ class LiftoffModel(OneRoadModel):
         direct = self.Hfs[c] * uf[:, None] + self.Hrs[c] * ur[:, None]
         return w, direct
 
-    def _measure(self, v, direct):
-        s = self.step
-        c = self.cfg[::s]
-        out = np.empty((c.size, self.m))
-        vs, ds = v[::s], direct[::s]
+    def _measure(self, v, direct, extra=None):
+        # each model step's output in its configuration (every step through the
+        # measurement filter D, else the measured steps alone), plus ``extra`` per step
+        idx = self.rows if self.D is None else np.arange(self.n)
+        c = self.cfg[idx]
+        out = np.empty((idx.size, self.m))
+        vs, ds = v[idx], direct[idx]
         for k in range(N_CONFIGS):
             at = c == k
             if at.any():
                 out[at] = vs[at] @ self.Cs[k].T + ds[at]
-        return out
+        if extra is not None:
+            out += extra[idx]
+        return out if self.D is None else self.D @ out
 
     def states(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """Vehicle states (N, 8) of nodes ``z`` and first state ``v0``, constants
@@ -133,15 +147,20 @@ class LiftoffModel(OneRoadModel):
         and states (N, 8)."""
         w = self.Kw[self.cfg[:-1]]
         v = _switched_recursion()(self.Phis, self.cfg, np.zeros(8), w)
-        s = self.step
-        return self._measure(v, np.zeros((self.n, self.m))) + self.Ky[self.cfg[::s]], v[::s]
+        return self._measure(v, np.zeros((self.n, self.m)), self.Ky[self.cfg]), v[self.rows]
+
+    def states_at_samples(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """Vehicle states (N, 8) at the measured samples, constants excluded."""
+        return self.states(z, v0)[self.rows]
 
     def adjoint(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``A^T r`` of the linear part: on the nodes, the first state, the offsets."""
         n = self.n
-        if self.step > 1:
+        if self.D is not None:
+            r = self.D.T @ r
+        elif self.step > 1 or self.rows.size != n:
             full = np.zeros((n, r.shape[1]))
-            full[::self.step] = r
+            full[self.rows] = r
             r = full
         c, c0 = self.cfg, self.cfg[:-1]
         g = np.empty((n, 8))
@@ -164,19 +183,45 @@ class LiftoffModel(OneRoadModel):
 
 def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples: int,
                   airborne: np.ndarray, compliance: float = 0.0,
-                  road_filter: np.ndarray | None = None, substeps: int = 1) -> LiftoffModel:
+                  road_filter: np.ndarray | None = None, substeps: int = 1,
+                  measure_filter: np.ndarray | None = None) -> LiftoffModel:
     """The :class:`LiftoffModel` of ``vehicle`` (arguments as
     :func:`~roadbench.estimation.oneroad.oneroad_model`, linear interpolation of the rear
-    road) with ``airborne`` (n_samples, 2) bool: each wheel off the road at each sample."""
-    air = np.asarray(airborne, bool)
-    if air.shape != (int(n_samples), 2):
-        raise ValueError(f"airborne must be ({n_samples}, 2), got {air.shape}")
-    base = oneroad_model(vehicle, channels, dt, speed, n_samples, compliance, road_filter,
+    road) with ``airborne`` bool: each wheel off the road at each sample ((n_samples, 2),
+    each of a sample's ``substeps`` model steps in its configuration) or at each model
+    step (``((n - 1) substeps + 1, 2)``, ``n`` the model's samples: events placed at the
+    model step).
+
+    ``measure_filter``: FIR taps (``2 h substeps + 1``, centred, on the model's steps) that
+    act on every model step's output before the samples are taken (a decimating sensor's
+    anti-aliasing filter, e.g. ``scipy.signal.decimate``'s): sample ``k`` is
+    ``sum_t taps[t] out[(k + h) substeps + t - h substeps]``. The model then spans ``h``
+    samples more at each end (``n = n_samples + 2 h``): its first state, whose prior the
+    smoother takes, is ``h`` samples before the first measured one, and a step-wise
+    ``airborne`` covers the whole span."""
+    step = int(substeps)
+    ext = 0
+    if measure_filter is not None:
+        taps = np.asarray(measure_filter, float)
+        if taps.ndim != 1 or taps.size % (2 * step) != 1:
+            raise ValueError(f"measure_filter must have 2 h substeps + 1 taps for a whole h, "
+                             f"got {taps.size} taps for {step} substeps")
+        ext = (taps.size - 1) // (2 * step)
+    n_model = int(n_samples) + 2 * ext
+    base = oneroad_model(vehicle, channels, dt, speed, n_model, compliance, road_filter,
                          substeps)
+    air = np.zeros((base.n, 2), bool) if airborne is None else np.asarray(airborne, bool)
+    if air.shape == (base.n, 2):
+        cfg = air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64)
+    elif air.shape == (int(n_samples), 2) and ext == 0:
+        cfg = air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64)
+        cfg = np.repeat(cfg, step)[:base.n]
+    else:
+        want = f"({base.n}, 2)" if ext else f"({n_samples}, 2) or ({base.n}, 2)"
+        raise ValueError(f"airborne must be {want}, got {air.shape}")
     c = float(compliance)
     veh = vehicle.replace(kt1=vehicle.kt1 / (1.0 + vehicle.kt1 * c),
                           kt2=vehicle.kt2 / (1.0 + vehicle.kt2 * c))
-    step = base.step
     h = dt / step
     frac = base.delay - np.floor(base.delay + 1e-9)
     frac = 0.0 if frac < 1e-9 else frac
@@ -198,10 +243,17 @@ def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples
         mats["Hfs"].append(hh[:, 0])
         mats["Hrs"].append(hh[:, 1])
         mats["Ky"].append(ky)
-    cfg = (air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64))
-    cfg = np.repeat(cfg, step)[:base.n]
+    rows = (np.arange(int(n_samples)) + ext) * step
+    D = None
+    if measure_filter is not None:
+        lags = np.arange(taps.size) - ext * step
+        D = scipy.sparse.csr_matrix(
+            (np.tile(taps, rows.size),
+             (np.repeat(np.arange(rows.size), taps.size), (rows[:, None] + lags).ravel())),
+            shape=(rows.size, base.n))
     fields = {f: getattr(base, f) for f in OneRoadModel.__dataclass_fields__}
-    return LiftoffModel(**fields, cfg=cfg, **{k: np.array(v) for k, v in mats.items()})
+    return LiftoffModel(**fields, cfg=cfg, rows=rows, D=D,
+                        **{k: np.array(v) for k, v in mats.items()})
 
 
 def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed: float,
@@ -210,23 +262,33 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
                      airborne: np.ndarray | None = None, compliance: float = 0.0,
                      road_filter: np.ndarray | None = None, tol: float = 1e-11,
                      max_iter: int = 3000, x0: np.ndarray | None = None,
-                     substeps: int = 1) -> OneRoadResult:
+                     substeps: int = 1, solver: str = "auto",
+                     measure_filter: np.ndarray | None = None) -> OneRoadResult:
     """The posterior mean of the one-road model with the contact state ``airborne``
-    ((N, 2) bool, each wheel off the road at each sample; None or no flag: the plain
+    (bool, each wheel off the road at each sample or model step, as
+    :func:`liftoff_model`; None or no flag and no ``measure_filter``: the plain
     :func:`~roadbench.estimation.oneroad.oneroad_smoother`), arguments as that function's
-    (linear interpolation of the rear road): a
+    (linear interpolation of the rear road); ``measure_filter`` as
+    :func:`liftoff_model`'s (then ``x0_mean``, ``x0_cov`` are the prior of the state ``h``
+    samples before ``y``'s first); ``solver`` as
+    :func:`~roadbench.estimation.oneroad.posterior_mean`'s (default ``"auto"``: the
+    conjugate gradients, the dense solve where they do not converge): a
     :class:`~roadbench.estimation.oneroad.OneRoadResult`, its states with the weight
-    shares' response."""
+    shares' response (at the measured samples)."""
     y = np.asarray(y, float)
     kw = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std, bias_std=bias_std,
               x0_mean=x0_mean, x0_cov=x0_cov, tol=tol, max_iter=max_iter, x0=x0)
-    if airborne is None or not np.any(airborne):
+    if measure_filter is None and (airborne is None or not np.any(airborne)):
         return oneroad_smoother(vehicle, y, channels, dt, speed, compliance=compliance,
                                 road_filter=road_filter, substeps=substeps, **kw)
     n = y.shape[0]
     model = liftoff_model(vehicle, channels, dt, speed, n, airborne, compliance, road_filter,
-                          substeps)
-    plain = oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps)
+                          substeps, measure_filter)
+    # the always-on-road model (through the same measurement filter)
+    plain = (oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps)
+             if measure_filter is None else
+             liftoff_model(vehicle, channels, dt, speed, n, None, compliance, road_filter,
+                           substeps, measure_filter))
 
     def precond(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim):
         # the always-on-road model's, scaled to each node's share of wheels on the road
@@ -236,7 +298,7 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
             plain, on_road, model.cfg, lam_z, nz, dim)
 
     return posterior_mean(model, y, road_filter=road_filter, known=model.constant(),
-                          preconditioner=precond, **kw)
+                          preconditioner=precond, solver=solver, **kw)
 
 
 def contact_scaled(precond, plain, on_road, cfg, lam_z, nz, dim):

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
+from roadbench.estimation.linear_solve import DENSE_LIMIT, dense_solve, pcg
 from roadbench.physics.lti import discretize
 from roadbench.physics.vehicle import HalfCar
 
@@ -124,6 +125,10 @@ class OneRoadModel:
     def states_at_samples(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """Vehicle states (N, 8) at the measured samples."""
         return self.states(z, v0)[::self.step]
+
+    def sample_rows(self) -> np.ndarray:
+        """The model steps of the measured samples (every ``step``-th)."""
+        return np.arange(0, self.n, self.step)
 
 
 def _step_matrices(a: np.ndarray, g: np.ndarray, dt: float, frac: float):
@@ -302,7 +307,9 @@ def ar1_precision(n_nodes: int, rho: float, var: float) -> scipy.sparse.csr_matr
 class OneRoadResult:
     """The posterior mean: ``profile`` (N, 2) roughness under the front and rear wheel
     (m), ``states`` (N, 8), ``nodes`` (n_nodes,) m, ``offsets`` (m,) in the channels'
-    units; ``iterations`` and ``residual`` (relative) of the conjugate-gradient solve."""
+    units; ``iterations`` of the conjugate gradients and ``residual`` (relative) of the
+    solution returned; ``solver``: ``"cg"`` or ``"dense"`` (the Cholesky factorisation of
+    the whole matrix, :func:`posterior_mean`'s ``solver``)."""
 
     profile: np.ndarray
     states: np.ndarray
@@ -310,16 +317,16 @@ class OneRoadResult:
     offsets: np.ndarray
     iterations: int
     residual: float
+    solver: str = "cg"
 
 
 def _rear_profile(model: OneRoadModel, z: np.ndarray, road_filter) -> np.ndarray:
     n = model.n
-    s = model.step
+    k = model.sample_rows()
     u = model.B @ z
     if road_filter is None:
-        return np.column_stack([u[:n:s], u[n:2 * n:s]])
+        return np.column_stack([u[:n][k], u[n:2 * n][k]])
     # the roughness itself (unfiltered) at the wheels: read the nodes directly
-    k = np.arange(0, n, s)
     d = model.delay
     pos = k - d + model.offset
     return np.column_stack([z[k + model.offset], np.interp(pos, np.arange(z.size), z)])
@@ -366,13 +373,20 @@ def posterior_mean(model: OneRoadModel, y: np.ndarray, road_var: float, road_rho
                    x0_cov: np.ndarray, road_filter: np.ndarray | None = None,
                    tol: float = 1e-11, max_iter: int = 3000, x0: np.ndarray | None = None,
                    known: tuple[np.ndarray, np.ndarray] | None = None,
-                   preconditioner=None) -> OneRoadResult:
+                   preconditioner=None, solver: str = "cg",
+                   dense_limit: int = DENSE_LIMIT) -> OneRoadResult:
     """The posterior mean of ``model`` (a :class:`OneRoadModel` or one with the same
     ``apply``/``adjoint``/``states_at_samples``) given ``y`` (N, m); arguments as
     :func:`oneroad_smoother`. ``known``: the model's known affine part (data (N, m),
     states (N, 8)), subtracted from ``y`` and added to the states; ``preconditioner``:
     ``f(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim) -> apply`` (None: the
-    circulant of :func:`_preconditioner`)."""
+    circulant of :func:`_preconditioner`); ``solver``: ``"cg"`` (preconditioned conjugate
+    gradients to ``tol``), ``"dense"`` (the matrix built column by column, ``dim``
+    products, and solved by Cholesky: exact to round-off whatever its conditioning) or
+    ``"auto"`` (the conjugate gradients, then the dense solve where they stop above ``tol``
+    and the system has at most ``dense_limit`` unknowns)."""
+    if solver not in ("cg", "dense", "auto"):
+        raise ValueError(f"solver must be 'cg', 'dense' or 'auto', got {solver!r}")
     y = np.asarray(y, float)
     m = y.shape[1]
     if known is not None:
@@ -390,11 +404,18 @@ def posterior_mean(model: OneRoadModel, y: np.ndarray, road_var: float, road_rho
     # right-hand side: A^T R^-1 y + Lambda mu (road prior mean 0, offsets mean 0)
     gz, gv, gb = model.adjoint(y * rinv)
     rhs = np.concatenate([gz, gv + p0inv @ np.asarray(x0_mean, float), gb[biased]])
-    if preconditioner is None:
-        precond = _preconditioner(model, matvec, nz, dim, p0inv, binv)
-    else:
-        precond = preconditioner(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim)
-    theta, iters, res = _pcg(matvec, rhs, precond, tol, max_iter, x0)
+    iters, used = 0, "dense"
+    if solver != "dense":
+        if preconditioner is None:
+            precond = _preconditioner(model, matvec, nz, dim, p0inv, binv)
+        else:
+            precond = preconditioner(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim)
+        theta, iters, res = pcg(matvec, rhs, precond, tol, max_iter, x0)
+        used = "cg"
+    if solver == "dense" or (solver == "auto" and res > tol and dim <= dense_limit):
+        theta = dense_solve(matvec, rhs, dim)
+        res = float(np.linalg.norm(rhs - matvec(theta)) / (np.linalg.norm(rhs) or 1.0))
+        used = "dense"
     z, v0, bb = theta[:nz], theta[nz:nz + 8], theta[nz + 8:]
     b = np.zeros(m)
     b[biased] = bb
@@ -402,7 +423,7 @@ def posterior_mean(model: OneRoadModel, y: np.ndarray, road_var: float, road_rho
     if known is not None:
         states = states + known[1]
     return OneRoadResult(profile=_rear_profile(model, z, road_filter), states=states,
-                         nodes=z, offsets=b, iterations=iters, residual=res)
+                         nodes=z, offsets=b, iterations=iters, residual=res, solver=used)
 
 
 def _normal_matvec(model, rinv, biased, lam_z, p0inv, binv):
@@ -476,28 +497,3 @@ def _preconditioner(model, matvec, nz, dim, p0inv, binv, block_matvec=None):
         return out
 
     return apply
-
-
-def _pcg(matvec, b, precond, tol, max_iter, x0):
-    x = np.zeros_like(b) if x0 is None else np.asarray(x0, float).copy()
-    r = b - matvec(x) if x0 is not None else b.copy()
-    bnorm = float(np.linalg.norm(b)) or 1.0
-    z = precond(r)
-    p = z.copy()
-    rz = float(r @ z)
-    res = float(np.linalg.norm(r)) / bnorm
-    it = 0
-    while res > tol and it < max_iter:
-        ap = matvec(p)
-        alpha = rz / float(p @ ap)
-        x += alpha * p
-        r -= alpha * ap
-        it += 1
-        if it % 50 == 0:  # refresh the residual (rounding drift)
-            r = b - matvec(x)
-        res = float(np.linalg.norm(r)) / bnorm
-        z = precond(r)
-        rz_new = float(r @ z)
-        p = z + (rz_new / rz) * p
-        rz = rz_new
-    return x, it, res
