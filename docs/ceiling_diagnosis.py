@@ -146,9 +146,11 @@ def tabulate(store: str) -> None:
 
 def contact(store: str, ids: list[str]) -> None:
     """The oracle without and with the contact state on the lift-off drives of ``ids``
-    (default: every scenario of ``store``), against the store's best built-in."""
+    (default: every scenario of ``store``), against the store's best built-in: with the
+    state at the task's samples (``oneroad_inputs(contact=True)``) and on the simulation
+    steps (``liftoff_inputs``: on a decimating grade the model through its FIR)."""
     from roadbench.bench.reporting.leaderboard import load_results
-    from roadbench.bench.running.oracle import task_airborne
+    from roadbench.bench.running.oracle import liftoff_inputs, task_airborne
     from roadbench.estimation.liftoff import liftoff_smoother
     from roadbench.scenarios.cache import DriveCache
 
@@ -156,30 +158,37 @@ def contact(store: str, ids: list[str]) -> None:
     df = load_results(store)
     ids = ids or sorted(df["scenario"].unique())
     cache = DriveCache()
-    print("| scenario | airborne | oracle nRMSE | with the contact state | converged | best |")
-    print("|---|---|---|---|---|---|")
-    counts = {"converged": [0, 0, 0], "not converged": [0, 0, 0]}
+    print("| scenario | airborne | oracle nRMSE | with the contact state at the samples | "
+          "on the simulation steps | converged | best |")
+    print("|---|---|---|---|---|---|---|")
+    names = ("without", "at the samples", "on the steps")
+    counts = dict.fromkeys(names, 0)
+    n_drives = 0
     for sid in ids:
         task, truth = task_module.make_task(Scenario.parse(sid), cache)
         if task_airborne(task, truth) is None:
             continue
-        nr = []
-        for with_state in (False, True):
-            kw = oneroad_inputs(task, truth, contact=with_state)
-            res = (liftoff_smoother if with_state else oneroad_smoother)(y=task.y(), **kw)
+        runs = [(oneroad_smoother, oneroad_inputs(task, truth)),
+                (liftoff_smoother, oneroad_inputs(task, truth, contact=True))]
+        if truth.stride > 1:
+            runs.append((liftoff_smoother, liftoff_inputs(task, truth)))
+        nr, ok = [], True
+        for smoother, kw in runs:
+            res = smoother(y=task.y(), **kw)
+            ok &= res.residual < 1e-9
             est = Estimate(profile=res.profile, parameters=dict(truth.parameters))
             nr.append(float(score(task, truth, est)["nrmse"]))
-        ok = res.residual < 1e-9
+        if len(nr) == 2:  # one simulation step per sample: the same model
+            nr.append(nr[1])
         b = best.get(sid, ("", float("nan")))[1]
-        c = counts["converged" if ok else "not converged"]
-        c[0] += 1
-        c[1] += b < nr[0] / 1.05
-        c[2] += b < nr[1] / 1.05
+        n_drives += 1
+        for name, value in zip(names, nr, strict=True):
+            counts[name] += b < value / 1.05
         print(f"| `{sid}` | {airborne_share(truth):.3f} | {nr[0]:.3g} | {nr[1]:.3g} | "
-              f"{'yes' if ok else 'no'} | {b:.3g} |", flush=True)
-    for name, (n, before, after) in counts.items():
-        print(f"{name}: {n} drives; a built-in > 5 % below the oracle on {before}, "
-              f"below it with the contact state on {after}")
+              f"{nr[2]:.3g} | {'yes' if ok else 'no'} | {b:.3g} |", flush=True)
+    print(f"{n_drives} drives with a wheel off the road; a built-in > 5 % below the oracle "
+          + ", ".join(f"{name} the contact state: {n}" if name == "without" else
+                      f"with it {name}: {n}" for name, n in counts.items()))
 
 
 def main() -> None:

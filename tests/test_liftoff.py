@@ -244,14 +244,14 @@ def test_a_decimating_sensors_samples_are_the_filtered_model_steps(q):
     #   them inside it): measured 2.7e-3 of a channel's peak at most, for q = 2 and 20;
     # - the contact state of each decimated sample (most of its steps) instead: 13x (q = 2)
     #   and 61x (q = 20) further off (measured 3.6e-2 and 1.7e-1)
-    from roadbench.physics.sensors import clean_channels
+    from roadbench.physics.sensors import clean_channels, decimation_taps
     from roadbench.physics.simulator import simulate
 
     drive = simulate(road_class="C", speed=25.0, seed=4, contact="unilateral", coupled=False)
     ch = ["acc_body", "acc_pitch", "acc_front", "acc_rear", "disp_front", "disp_rear"]
     y_all = scipy.signal.decimate(clean_channels(drive, ch), q, ftype="fir",
                                   zero_phase=True, axis=0)
-    taps = scipy.signal.firwin(20 * q + 1, 1.0 / q, window="hamming")  # decimate's own
+    taps = decimation_taps(q)  # the FIR of scipy.signal.decimate, checked here
     k0, K, h = 7600 // q, 2800 // q, 10  # simulation steps 7600-10400
     y = y_all[k0:k0 + K]
     j0 = (k0 - h) * q  # the model's first step: h samples before the first measured one
@@ -275,3 +275,32 @@ def test_a_decimating_sensors_samples_are_the_filtered_model_steps(q):
                            substeps=q, measure_filter=taps)
     off = coarse.apply(z, drive.states[j0]) + coarse.constant()[0]
     assert (np.abs(off - y).max(axis=0) / peak).max() > 5 * fine
+
+
+@pytest.mark.parametrize("wheelbase", [2.95, 2.953])  # a whole / a fractional delay
+def test_nodes_every_few_steps_are_their_linear_interpolation_on_every_step(wheelbase):
+    # node_stride q: the road piecewise linear between nodes q steps apart; the model is
+    # the one with a node on every step, given those nodes' linear interpolation
+    # (measured 4e-15 of the peak), through the measurement filter and lift-off; its
+    # adjoint is its transpose
+    rng = np.random.default_rng(5)
+    q, n = 4, 60
+    taps = scipy.signal.firwin(20 * q + 1, 1.0 / q)
+    n_steps = (n - 1 + 20) * q + 1
+    air = np.zeros((n_steps, 2), bool)
+    air[100:140, 0] = True
+    air[170:200, 1] = True
+    veh = _vehicle(wheelbase)
+    kw = dict(substeps=q, measure_filter=taps)
+    every = liftoff_model(veh, CHANNELS, DT, SPEED, n, air, 4e-9, **kw)
+    coarse = liftoff_model(veh, CHANNELS, DT, SPEED, n, air, 4e-9, node_stride=q, **kw)
+    assert coarse.n_nodes < every.n_nodes / 3
+    zc = rng.standard_normal(coarse.n_nodes)
+    zf = np.interp(np.arange(every.n_nodes) - every.offset,
+                   (np.arange(coarse.n_nodes) - coarse.offset) * q, zc)
+    v0 = rng.standard_normal(8)
+    got, want = coarse.apply(zc, v0), every.apply(zf, v0)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+    r = rng.standard_normal(got.shape)
+    gz, gv, _ = coarse.adjoint(r)
+    assert abs(np.sum(got * r) - (zc @ gz + v0 @ gv)) <= 1e-12 * abs(np.sum(got * r))

@@ -184,7 +184,8 @@ class LiftoffModel(OneRoadModel):
 def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples: int,
                   airborne: np.ndarray, compliance: float = 0.0,
                   road_filter: np.ndarray | None = None, substeps: int = 1,
-                  measure_filter: np.ndarray | None = None) -> LiftoffModel:
+                  measure_filter: np.ndarray | None = None,
+                  node_stride: int = 1) -> LiftoffModel:
     """The :class:`LiftoffModel` of ``vehicle`` (arguments as
     :func:`~roadbench.estimation.oneroad.oneroad_model`, linear interpolation of the rear
     road) with ``airborne`` bool: each wheel off the road at each sample ((n_samples, 2),
@@ -198,7 +199,11 @@ def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples
     ``sum_t taps[t] out[(k + h) substeps + t - h substeps]``. The model then spans ``h``
     samples more at each end (``n = n_samples + 2 h``): its first state, whose prior the
     smoother takes, is ``h`` samples before the first measured one, and a step-wise
-    ``airborne`` covers the whole span."""
+    ``airborne`` covers the whole span.
+
+    ``node_stride``: model steps per road node (dividing ``substeps``; 1: a node per step),
+    the road piecewise linear between nodes and each step integrated exactly (no road
+    filter then)."""
     step = int(substeps)
     ext = 0
     if measure_filter is not None:
@@ -252,6 +257,12 @@ def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples
              (np.repeat(np.arange(rows.size), taps.size), (rows[:, None] + lags).ravel())),
             shape=(rows.size, base.n))
     fields = {f: getattr(base, f) for f in OneRoadModel.__dataclass_fields__}
+    r = int(node_stride)
+    if r > 1:
+        if road_filter is not None or step % r:
+            raise ValueError(f"node_stride {r} must divide substeps {step} and needs no "
+                             "road_filter")
+        fields |= _coarse_nodes(base.n, base.delay, r)
     return LiftoffModel(**fields, cfg=cfg, rows=rows, D=D,
                         **{k: np.array(v) for k, v in mats.items()})
 
@@ -263,14 +274,15 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
                      road_filter: np.ndarray | None = None, tol: float = 1e-11,
                      max_iter: int = 3000, x0: np.ndarray | None = None,
                      substeps: int = 1, solver: str = "auto",
-                     measure_filter: np.ndarray | None = None) -> OneRoadResult:
+                     measure_filter: np.ndarray | None = None,
+                     node_stride: int = 1) -> OneRoadResult:
     """The posterior mean of the one-road model with the contact state ``airborne``
     (bool, each wheel off the road at each sample or model step, as
     :func:`liftoff_model`; None or no flag and no ``measure_filter``: the plain
     :func:`~roadbench.estimation.oneroad.oneroad_smoother`), arguments as that function's
     (linear interpolation of the rear road); ``measure_filter`` as
     :func:`liftoff_model`'s (then ``x0_mean``, ``x0_cov`` are the prior of the state ``h``
-    samples before ``y``'s first); ``solver`` as
+    samples before ``y``'s first), ``node_stride`` too; ``solver`` as
     :func:`~roadbench.estimation.oneroad.posterior_mean`'s (default ``"auto"``: the
     conjugate gradients, the dense solve where they do not converge): a
     :class:`~roadbench.estimation.oneroad.OneRoadResult`, its states with the weight
@@ -278,17 +290,18 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
     y = np.asarray(y, float)
     kw = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std, bias_std=bias_std,
               x0_mean=x0_mean, x0_cov=x0_cov, tol=tol, max_iter=max_iter, x0=x0)
-    if measure_filter is None and (airborne is None or not np.any(airborne)):
+    if (measure_filter is None and node_stride == 1
+            and (airborne is None or not np.any(airborne))):
         return oneroad_smoother(vehicle, y, channels, dt, speed, compliance=compliance,
                                 road_filter=road_filter, substeps=substeps, **kw)
     n = y.shape[0]
     model = liftoff_model(vehicle, channels, dt, speed, n, airborne, compliance, road_filter,
-                          substeps, measure_filter)
-    # the always-on-road model (through the same measurement filter)
+                          substeps, measure_filter, node_stride)
+    # the always-on-road model (through the same measurement filter, on the same nodes)
     plain = (oneroad_model(vehicle, channels, dt, speed, n, compliance, road_filter, substeps)
-             if measure_filter is None else
+             if measure_filter is None and node_stride == 1 else
              liftoff_model(vehicle, channels, dt, speed, n, None, compliance, road_filter,
-                           substeps, measure_filter))
+                           substeps, measure_filter, node_stride))
 
     def precond(matvec, rinv, biased, lam_z, p0inv, binv, nz, dim):
         # the always-on-road model's, scaled to each node's share of wheels on the road
@@ -299,6 +312,36 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
 
     return posterior_mean(model, y, road_filter=road_filter, known=model.constant(),
                           preconditioner=precond, solver=solver, **kw)
+
+
+def _coarse_nodes(n: int, delay: float, r: int) -> dict:
+    """``B``, ``offset``, ``n_nodes`` and ``node_stride`` of ``n`` model steps whose road
+    is piecewise linear between nodes ``r`` steps apart (node ``j`` at step
+    ``(j - offset) r``): each wheel's input at a step, and the rear's where it crosses a
+    step (``delay`` steps behind the front), is the linear interpolation of two nodes."""
+    di = int(np.floor(delay + 1e-9))
+    frac = delay - di
+    offset = int(np.ceil((delay + 1.0) / r))
+    n_nodes = offset + (n - 1) // r + 2
+    k = np.arange(n)
+    rows, cols, vals = [], [], []
+
+    def put(row, pos):
+        p = pos / r + offset
+        j = np.floor(p + 1e-9).astype(np.int64)
+        w = np.clip(p - j, 0.0, 1.0)
+        rows.extend([row, row])
+        cols.extend([j, j + 1])
+        vals.extend([1.0 - w, w])
+
+    put(k, k.astype(float))
+    put(n + k, k - delay)
+    if frac >= 1e-9:
+        put(2 * n + k, (k - di).astype(float))  # the step the rear crosses within step k
+    B = scipy.sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(3 * n, n_nodes))
+    return {"B": B, "offset": offset, "n_nodes": n_nodes, "node_stride": r}
 
 
 def contact_scaled(precond, plain, on_road, cfg, lam_z, nz, dim):

@@ -72,6 +72,7 @@ class OneRoadModel:
     delay: float
     step: int = 1
     info: dict = field(default_factory=dict)
+    node_stride: int = 1  # model steps per road node (``step`` a multiple of it)
 
     # ------------------------------------------------------------------ forward map
     def drive(self, z: np.ndarray) -> np.ndarray:
@@ -391,7 +392,7 @@ def posterior_mean(model: OneRoadModel, y: np.ndarray, road_var: float, road_rho
     m = y.shape[1]
     if known is not None:
         y = y - known[0]
-    road_rho = road_rho ** (1.0 / model.step)  # the prior's correlation per node
+    road_rho = road_rho ** (model.node_stride / model.step)  # the prior's per node
     rinv = 1.0 / np.asarray(noise_std, float) ** 2
     bias_std = np.asarray(bias_std, float)
     biased = np.flatnonzero(bias_std > 0)
@@ -448,7 +449,7 @@ def _preconditioner(model, matvec, nz, dim, p0inv, binv, block_matvec=None):
     in M): its kernels, the columns of M
     consecutive middle nodes, give an M x M matrix per frequency of the polyphase
     components (M = 1: a plain circulant), inverted by FFT."""
-    M = model.step
+    M = model.step // model.node_stride
     P = nz // M  # polyphase length; nodes beyond P M get the diagonal only
     c = (P // 2) * M
     kern = np.zeros((M, M, P))  # kern[i, j, l]: node (p M + i) from node ((p - l) M + j)

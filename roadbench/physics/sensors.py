@@ -150,7 +150,16 @@ from roadbench.physics.grades import (  # noqa: E402  (light module, re-exported
 )
 
 __all__ += ["SensorGrade", "SENSOR_GRADES", "sensor_grade", "measure_sensor",
-            "SIMULATION_RATE_HZ"]
+            "SIMULATION_RATE_HZ", "decimation_taps"]
+
+
+def decimation_taps(q: int) -> np.ndarray:
+    """The anti-aliasing FIR (20 q + 1 taps, centred, unit gain at 0 Hz) that
+    ``scipy.signal.decimate(..., q, ftype="fir", zero_phase=True)`` applies before it keeps
+    every ``q``-th sample (scipy's own choice: ``firwin(20 q + 1, 1 / q,
+    window="hamming")``): sample ``k`` of the decimated record is
+    ``sum_t taps[t] x[k q + t - 10 q]`` away from the record's ends."""
+    return scipy.signal.firwin(20 * int(q) + 1, 1.0 / int(q), window="hamming")
 
 
 def measure_sensor(

@@ -23,7 +23,8 @@ from roadbench.estimation.smoother import oracle_smoother, pavement_compliance, 
 from roadbench.physics.pavement import Pavement
 from roadbench.scenarios.task import Task, Truth
 
-__all__ = ["oracle_estimate", "oracle_inputs", "oracle_v1_estimate", "oneroad_inputs"]
+__all__ = ["oracle_estimate", "oracle_inputs", "oracle_v1_estimate", "oneroad_inputs",
+           "liftoff_inputs", "task_airborne"]
 
 
 def oracle_inputs(task: Task, truth: Truth) -> dict:
@@ -79,6 +80,41 @@ def task_airborne(task: Task, truth: Truth) -> np.ndarray | None:
     pad = (r1 - r0) * stride - fine.shape[0]  # the last step runs past the drive
     fine = np.concatenate([fine, np.repeat(fine[-1:], pad, axis=0)])
     return fine.reshape(r1 - r0, stride, 2).mean(axis=1) > 0.5
+
+
+#: Samples of the decimating sensors' FIR on each side (``decimation_taps``: 10 q taps).
+_FIR_HALF = 10
+
+
+def liftoff_inputs(task: Task, truth: Truth) -> dict:
+    """The true model of a scenario with its contact state on the simulation steps, as
+    keyword arguments of :func:`roadbench.estimation.liftoff.liftoff_smoother`: the
+    version-2 truths with the drive's ``airborne`` per simulation step; on a decimating
+    grade (``truth.stride = q > 1``) the model on the simulation steps through the grade's
+    FIR (``measure_filter``, :func:`roadbench.physics.sensors.decimation_taps`), its road
+    nodes at the samples (``node_stride = q``) and its first state 10 samples before the
+    record's, with the task's prior error carried there (the prior's mean the true state
+    there plus the task's prior mean's own error)."""
+    from roadbench.physics.sensors import decimation_taps
+
+    kw = oneroad_inputs(task, truth)
+    q = int(truth.stride)
+    air = truth.drive.airborne
+    if q == 1:
+        kw["airborne"] = task_airborne(task, truth)
+        return kw
+    i0 = truth.window[0]
+    j0 = i0 - _FIR_HALF * q
+    n_steps = (task.y().shape[0] - 1 + 2 * _FIR_HALF) * q + 1
+    states = truth.drive.states
+    if j0 < 0 or j0 + n_steps > states.shape[0]:
+        raise ValueError(f"the drive does not hold the FIR's {_FIR_HALF} samples around "
+                         "the task's record")
+    kw |= {"substeps": q, "node_stride": q, "measure_filter": decimation_taps(q),
+           "airborne": (np.zeros((n_steps, 2), bool) if air is None
+                        else air[j0:j0 + n_steps]),
+           "x0_mean": states[j0] + (np.asarray(task.x0_mean) - states[i0])}
+    return kw
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
