@@ -109,7 +109,7 @@ def best_public(store: str | None) -> dict[str, tuple[str, float]]:
     from roadbench.bench.reporting.leaderboard import load_results
 
     df = load_results(store)
-    df = df[(df["status"] == "ok") & df["estimator"].isin(BUILT_INS)]
+    df = df[(df["status"] == "ok") & df["estimator"].isin(BUILT_INS)].dropna(subset=["nrmse"])
     best = df.loc[df.groupby("scenario")["nrmse"].idxmin()]
     return {r.scenario: (r.estimator, float(r.nrmse)) for r in best.itertuples()}
 
