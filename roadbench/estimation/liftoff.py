@@ -115,9 +115,9 @@ class LiftoffModel(OneRoadModel):
     def _measure(self, v, direct, extra=None):
         # each model step's output in its configuration (every step through the
         # measurement filter D, else the measured steps alone), plus ``extra`` per step
-        idx = self.rows if self.D is None else np.arange(self.n)
+        idx = slice(None, None, self.step) if self.D is None else slice(None)
         c = self.cfg[idx]
-        out = np.empty((idx.size, self.m))
+        out = np.empty((c.size, self.m))
         vs, ds = v[idx], direct[idx]
         for k in range(N_CONFIGS):
             at = c == k
@@ -158,7 +158,7 @@ class LiftoffModel(OneRoadModel):
         n = self.n
         if self.D is not None:
             r = self.D.T @ r
-        elif self.step > 1 or self.rows.size != n:
+        elif self.step > 1:  # without D the measured steps are every step-th
             full = np.zeros((n, r.shape[1]))
             full[self.rows] = r
             r = full
@@ -216,14 +216,13 @@ def liftoff_model(vehicle: HalfCar, channels, dt: float, speed: float, n_samples
     base = oneroad_model(vehicle, channels, dt, speed, n_model, compliance, road_filter,
                          substeps)
     air = np.zeros((base.n, 2), bool) if airborne is None else np.asarray(airborne, bool)
-    if air.shape == (base.n, 2):
-        cfg = air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64)
-    elif air.shape == (int(n_samples), 2) and ext == 0:
-        cfg = air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64)
-        cfg = np.repeat(cfg, step)[:base.n]
-    else:
+    per_sample = air.shape == (int(n_samples), 2) and ext == 0
+    if air.shape != (base.n, 2) and not per_sample:
         want = f"({base.n}, 2)" if ext else f"({n_samples}, 2) or ({base.n}, 2)"
         raise ValueError(f"airborne must be {want}, got {air.shape}")
+    cfg = air[:, 0].astype(np.int64) + 2 * air[:, 1].astype(np.int64)
+    if air.shape != (base.n, 2):
+        cfg = np.repeat(cfg, step)[:base.n]
     c = float(compliance)
     veh = vehicle.replace(kt1=vehicle.kt1 / (1.0 + vehicle.kt1 * c),
                           kt2=vehicle.kt2 / (1.0 + vehicle.kt2 * c))

@@ -13,7 +13,8 @@ import scipy.linalg
 __all__ = ["DENSE_LIMIT", "dense_solve", "pcg"]
 
 #: Unknowns up to which ``solver="auto"`` falls back on the dense solve (its matrix:
-#: 8 dim^2 bytes, 1.2 GB at the limit; its cost: dim products and a Cholesky factorisation).
+#: 8 dim^2 bytes, 1.2 GB at the limit, twice that at the peak while it is symmetrised;
+#: its cost: dim products and a Cholesky factorisation).
 DENSE_LIMIT = 12_000
 
 
@@ -27,7 +28,8 @@ def dense_solve(matvec, rhs: np.ndarray, dim: int) -> np.ndarray:
         e[i] = 1.0
         mat[:, i] = matvec(e)
         e[i] = 0.0
-    mat = 0.5 * (mat + mat.T)
+    mat += mat.T  # symmetrised in place (numpy buffers the overlapping transpose)
+    mat *= 0.5
     factor = scipy.linalg.cho_factor(mat, overwrite_a=True, check_finite=False)
     theta = scipy.linalg.cho_solve(factor, rhs, check_finite=False)
     return theta + scipy.linalg.cho_solve(factor, rhs - matvec(theta), check_finite=False)
