@@ -80,7 +80,13 @@ class OneRoadModel:
         direct terms (N, m) from the node vector ``z``."""
         u = self.B @ z
         n = self.n
-        uf, ur, um = u[:n], u[n:2 * n], u[2 * n:]
+        return self.inputs_drive(u[:n], u[n:2 * n], u[2 * n:])
+
+    def inputs_drive(self, uf: np.ndarray, ur: np.ndarray, um: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`drive` of given tyre-base inputs (each (N,), m): the front's and the
+        rear's at the model steps and the rear's where it crosses a node within each step
+        (``um``, read at the step's start for a whole-node delay)."""
         w = (np.outer(uf[:-1], self.F0) + np.outer(uf[1:], self.F1)
              + np.outer(ur[:-1], self.R0) + np.outer(um[:-1], self.Rm)
              + np.outer(ur[1:], self.R1))
@@ -122,6 +128,16 @@ class OneRoadModel:
         du[2 * n:3 * n - 1] += nxt @ self.Rm
         du[n + 1:2 * n] += nxt @ self.R1
         return self.B.T @ du, mu[0], r.sum(axis=0)
+
+    def input_response(self, uf: np.ndarray, ur: np.ndarray, um: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free measurements (N, m) and states at the samples (N, 8) of the
+        tyre-base inputs ``uf``, ``ur``, ``um`` (:meth:`inputs_drive`) from rest: a known
+        affine part (``posterior_mean(known=...)``)."""
+        w, direct = self.inputs_drive(uf, ur, um)
+        v = _recursion()(self.Phi, np.zeros(self.Phi.shape[0]), w)
+        s = self.step
+        return v[::s] @ self.C.T + direct[::s], v[::s]
 
     def states_at_samples(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """Vehicle states (N, 8) at the measured samples."""
@@ -310,7 +326,9 @@ class OneRoadResult:
     (m), ``states`` (N, 8), ``nodes`` (n_nodes,) m, ``offsets`` (m,) in the channels'
     units; ``iterations`` of the conjugate gradients and ``residual`` (relative) of the
     solution returned; ``solver``: ``"cg"`` or ``"dense"`` (the Cholesky factorisation of
-    the whole matrix, :func:`posterior_mean`'s ``solver``)."""
+    the whole matrix, :func:`posterior_mean`'s ``solver``); ``info``: what a smoother
+    built on it adds (e.g. :func:`~roadbench.estimation.pavement_response.
+    pavement_smoother`'s passes)."""
 
     profile: np.ndarray
     states: np.ndarray
@@ -319,6 +337,7 @@ class OneRoadResult:
     iterations: int
     residual: float
     solver: str = "cg"
+    info: dict = field(default_factory=dict)
 
 
 def _rear_profile(model: OneRoadModel, z: np.ndarray, road_filter) -> np.ndarray:

@@ -20,11 +20,11 @@ import numpy as np
 
 from roadbench.bench.running.estimator import Estimate
 from roadbench.estimation.smoother import oracle_smoother, pavement_compliance, road_prior
-from roadbench.physics.pavement import Pavement
+from roadbench.physics.pavement import Burgers, Pavement
 from roadbench.scenarios.task import Task, Truth
 
 __all__ = ["oracle_estimate", "oracle_inputs", "oracle_v1_estimate", "oneroad_inputs",
-           "liftoff_inputs", "task_airborne"]
+           "liftoff_inputs", "pavement_inputs", "task_airborne"]
 
 
 def oracle_inputs(task: Task, truth: Truth) -> dict:
@@ -115,6 +115,24 @@ def liftoff_inputs(task: Task, truth: Truth) -> dict:
                         else air[j0:j0 + n_steps]),
            "x0_mean": states[j0] + (np.asarray(task.x0_mean) - states[i0])}
     return kw
+
+
+def pavement_inputs(task: Task, truth: Truth) -> dict:
+    """The true model of a scenario with the pavement's moving-load response, as keyword
+    arguments of :func:`roadbench.estimation.pavement_response.pavement_smoother`: the
+    version-2 truths (the contact state aside) with the drive's beam (its pavement and
+    Galerkin modes) in place of the static compliance, and the record's first sample on
+    the drive's time axis at the task's rate."""
+    kw = oneroad_inputs(task, truth)
+    kw.pop("compliance")
+    first, rem = divmod(truth.window[0], int(truth.stride))
+    if rem:
+        raise ValueError("the task's first sample is not on its own rate's grid")
+    return kw | {"pavement": Pavement(**{k: v for k, v in
+                                         truth.drive.meta["pavement"].items()
+                                         if k != "burgers"},
+                                      burgers=Burgers(**truth.drive.meta["pavement"]["burgers"])),
+                 "n_modes": int(truth.drive.meta["n_modes"]), "first_sample": int(first)}
 
 
 def oracle_estimate(task: Task, truth: Truth) -> Estimate:
