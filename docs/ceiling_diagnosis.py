@@ -20,6 +20,11 @@ road, so the figures are per scenario (a study, not a test).
 the oracle's nRMSE without and with the true contact state
 (:func:`roadbench.estimation.liftoff.liftoff_smoother`), whether its solve converged, and
 the counts of scenarios where the best built-in is more than 5 % below each.
+
+``--pavement``: on every scenario of the store (or the ids given), the oracle's nRMSE
+(version 2) and with the pavement's moving-load response and the true contact state at
+the samples (:func:`roadbench.estimation.pavement_response.pavement_smoother`), against
+the best built-in, and the counts beaten by more than 5 % by lift-off and grade.
 """
 
 from __future__ import annotations
@@ -191,6 +196,44 @@ def contact(store: str, ids: list[str]) -> None:
                       f"with it {name}: {n}" for name, n in counts.items()))
 
 
+def pavement(store: str, ids: list[str]) -> None:
+    """The oracle (version 2) and the one-road posterior mean with the pavement's
+    moving-load response and the contact state at the samples, on ``ids`` (default: every
+    scenario of ``store``), against the store's best built-in."""
+    import collections
+
+    from roadbench.bench.reporting.leaderboard import load_results
+    from roadbench.bench.running.oracle import pavement_inputs, task_airborne
+    from roadbench.estimation.pavement_response import pavement_smoother
+    from roadbench.scenarios.cache import DriveCache
+
+    best = best_public(store)
+    df = load_results(store)
+    ids = ids or sorted(df["scenario"].unique())
+    cache = DriveCache()
+    counts: dict = collections.defaultdict(lambda: [0, 0, 0])
+    print("| scenario | lift-off | oracle nRMSE | with the pavement's response | best |")
+    print("|---|---|---|---|---|")
+    for sid in ids:
+        task, truth = task_module.make_task(Scenario.parse(sid), cache)
+        lift = task_airborne(task, truth) is not None
+        v2 = oracle_nrmse(task, truth, False)[0]
+        res = pavement_smoother(y=task.y(), **pavement_inputs(task, truth, contact=lift))
+        est = Estimate(profile=res.profile, parameters=dict(truth.parameters))
+        new = float(score(task, truth, est)["nrmse"])
+        b = best.get(sid, ("", float("nan")))[1]
+        cell = counts[(lift, Scenario.parse(sid).sensor)]
+        cell[0] += 1
+        cell[1] += b < v2 / 1.05
+        cell[2] += b < new / 1.05
+        print(f"| `{sid}` | {'yes' if lift else 'no'} | {v2:.3g} | {new:.3g} | {b:.3g} |",
+              flush=True)
+    print("\n| lift-off | grade | scenarios | beaten: version 2 | with the pavement's response |")
+    print("|---|---|---|---|---|")
+    for (lift, grade), (n, old, new) in sorted(counts.items()):
+        print(f"| {'yes' if lift else 'no'} | {grade} | {n} | {old} | {new} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenarios", nargs="*", help="world-3 scenario ids")
@@ -199,7 +242,15 @@ def main() -> None:
                     help="count the beaten scenarios of --public by grade, noise, lift-off")
     ap.add_argument("--contact", action="store_true",
                     help="the oracle with and without the contact state on lift-off drives")
+    ap.add_argument("--pavement", action="store_true",
+                    help="the oracle with the pavement's moving-load response (and the "
+                         "contact state)")
     args = ap.parse_args()
+    if args.pavement:
+        if not args.public:
+            ap.error("--pavement needs --public STORE")
+        pavement(args.public, args.scenarios)
+        return
     if args.contact:
         if not args.public:
             ap.error("--contact needs --public STORE")

@@ -104,7 +104,12 @@ class LiftoffModel(OneRoadModel):
     def drive(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The step inputs (N-1, 8) and direct terms (N, m) of the nodes ``z``, constants
         excluded."""
-        uf, ur, um = self._inputs(z)
+        return self.inputs_drive(*self._inputs(z))
+
+    def inputs_drive(self, uf: np.ndarray, ur: np.ndarray, um: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`drive` of given tyre-base inputs (as
+        :meth:`OneRoadModel.inputs_drive`), each step in its configuration."""
         c0, c = self.cfg[:-1], self.cfg
         w = (self.F0s[c0] * uf[:-1, None] + self.F1s[c0] * uf[1:, None]
              + self.R0s[c0] * ur[:-1, None] + self.Rms[c0] * um[:-1, None]
@@ -148,6 +153,14 @@ class LiftoffModel(OneRoadModel):
         w = self.Kw[self.cfg[:-1]]
         v = _switched_recursion()(self.Phis, self.cfg, np.zeros(8), w)
         return self._measure(v, np.zeros((self.n, self.m)), self.Ky[self.cfg]), v[self.rows]
+
+    def input_response(self, uf: np.ndarray, ur: np.ndarray, um: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Measurements (N, m) and states at the samples (N, 8) of given tyre-base inputs
+        from rest, constants excluded (:meth:`OneRoadModel.input_response`)."""
+        w, direct = self.inputs_drive(uf, ur, um)
+        v = _switched_recursion()(self.Phis, self.cfg, np.zeros(8), w)
+        return self._measure(v, direct), v[self.rows]
 
     def states_at_samples(self, z: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """Vehicle states (N, 8) at the measured samples, constants excluded."""
@@ -274,7 +287,8 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
                      max_iter: int = 3000, x0: np.ndarray | None = None,
                      substeps: int = 1, solver: str = "auto",
                      measure_filter: np.ndarray | None = None,
-                     node_stride: int = 1) -> OneRoadResult:
+                     node_stride: int = 1,
+                     known: tuple[np.ndarray, np.ndarray] | None = None) -> OneRoadResult:
     """The posterior mean of the one-road model with the contact state ``airborne``
     (bool, each wheel off the road at each sample or model step, as
     :func:`liftoff_model`; None or no flag and no ``measure_filter``: the plain
@@ -283,13 +297,15 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
     :func:`liftoff_model`'s (then ``x0_mean``, ``x0_cov`` are the prior of the state ``h``
     samples before ``y``'s first), ``node_stride`` too; ``solver`` as
     :func:`~roadbench.estimation.oneroad.posterior_mean`'s (default ``"auto"``: the
-    conjugate gradients, the dense solve where they do not converge): a
+    conjugate gradients, the dense solve where they do not converge); ``known``: a further
+    known affine part (measurements, states at the samples), e.g. the response to a known
+    pavement deflection (:meth:`LiftoffModel.input_response`): a
     :class:`~roadbench.estimation.oneroad.OneRoadResult`, its states with the weight
     shares' response (at the measured samples)."""
     y = np.asarray(y, float)
     kw = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std, bias_std=bias_std,
               x0_mean=x0_mean, x0_cov=x0_cov, tol=tol, max_iter=max_iter, x0=x0)
-    if (measure_filter is None and node_stride == 1
+    if (measure_filter is None and node_stride == 1 and known is None
             and (airborne is None or not np.any(airborne))):
         return oneroad_smoother(vehicle, y, channels, dt, speed, compliance=compliance,
                                 road_filter=road_filter, substeps=substeps, **kw)
@@ -309,7 +325,10 @@ def liftoff_smoother(vehicle: HalfCar, y: np.ndarray, channels, dt: float, speed
             _preconditioner(plain, on_road, nz, dim, p0inv, binv, block_matvec=matvec),
             plain, on_road, model.cfg, lam_z, nz, dim)
 
-    return posterior_mean(model, y, road_filter=road_filter, known=model.constant(),
+    constant = model.constant()
+    if known is not None:
+        constant = (constant[0] + known[0], constant[1] + known[1])
+    return posterior_mean(model, y, road_filter=road_filter, known=constant,
                           preconditioner=precond, solver=solver, **kw)
 
 

@@ -39,6 +39,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from roadbench.estimation.liftoff import liftoff_model, liftoff_smoother
 from roadbench.estimation.oneroad import OneRoadResult, oneroad_model, posterior_mean
 from roadbench.physics.pavement import Pavement
 from roadbench.physics.simulator import MovingLoadBeam
@@ -69,7 +70,8 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
                       noise_std: np.ndarray, bias_std: np.ndarray, x0_mean: np.ndarray,
                       x0_cov: np.ndarray, pavement: Pavement, n_modes: int, first_sample: int,
                       tol: float = 1e-3, max_passes: int = 8, solver: str = "auto",
-                      lead_in: float = 0.05) -> OneRoadResult:
+                      lead_in: float = 0.05, airborne: np.ndarray | None = None
+                      ) -> OneRoadResult:
     """The one-road posterior mean of ``y`` (N, m) with the pavement's moving-load response
     (module docstring): a :class:`OneRoadResult` whose ``info`` holds ``passes``, the
     deflection's last relative ``change`` and the ``deflection`` (N, 2) m under the wheels
@@ -77,7 +79,9 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
     start (front wheel at the pavement's start) in steps of ``dt``; ``pavement``,
     ``n_modes``: the beam; the other arguments as :func:`~roadbench.estimation.oneroad.
     oneroad_smoother` (the compliance is the pavement's own); ``lead_in`` (s): the fade-in
-    of the forces before the record (0: the static loads alone)."""
+    of the forces before the record (0: the static loads alone); ``airborne``: the contact
+    state at the samples ((N, 2) bool, :func:`~roadbench.estimation.liftoff.
+    liftoff_smoother`'s), an airborne wheel without tyre force."""
     y = np.asarray(y, float)
     n = y.shape[0]
     n_total = int(round(pavement.L / (speed * dt))) + 1
@@ -88,16 +92,26 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
         raise ValueError(f"lead_in must be >= 0 s, got {lead_in}")
     if max_passes < 1:
         raise ValueError(f"max_passes must be at least 1, got {max_passes}")
-    prior = (road_var, road_rho, noise_std, bias_std, x0_mean, x0_cov)
+    prior = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std,
+                 bias_std=bias_std, x0_mean=x0_mean, x0_cov=x0_cov)
     c = pavement.static_compliance()
     kt = np.array([vehicle.kt1, vehicle.kt2])
     loads = vehicle.static_axle_loads()
+    on_road = np.ones((n, 2)) if airborne is None else ~np.asarray(airborne, bool)
+
+    def solve(compliance, known=None):
+        if airborne is None:
+            model = oneroad_model(vehicle, channels, dt, speed, n, compliance)
+            return posterior_mean(model, y, **prior, known=known, solver=solver)
+        return liftoff_smoother(vehicle, y, channels, dt, speed, **prior, airborne=airborne,
+                                compliance=compliance, solver=solver, known=known)
+
     # start: the static compliance, tyres in series with it
-    res = posterior_mean(oneroad_model(vehicle, channels, dt, speed, n, c), y, *prior,
-                         solver=solver)
-    rigid = oneroad_model(vehicle, channels, dt, speed, n, 0.0)
+    res = solve(c)
+    rigid = (oneroad_model(vehicle, channels, dt, speed, n, 0.0) if airborne is None
+             else liftoff_model(vehicle, channels, dt, speed, n, airborne))
     frac = rigid.delay - np.floor(rigid.delay + 1e-9)
-    force = loads + kt / (1.0 + kt * c) * (res.profile - res.states[:, 6:8])
+    force = on_road * (loads + kt / (1.0 + kt * c) * (res.profile - res.states[:, 6:8]))
     window = slice(first_sample, first_sample + n)
     steps = first_sample + np.arange(n)
     w_prev, extra, change = None, None, np.inf
@@ -112,9 +126,8 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
                                     extra)
         # the rear wheel's deflection where it crosses a node inside each step
         w_cross = np.interp(steps + frac, np.arange(n_total), w[:, 1])
-        known = rigid.input_response(-w[window, 0], -w[window, 1], -w_cross)
-        res = posterior_mean(rigid, y, *prior, known=known, solver=solver)
-        force = loads + kt * (res.profile - w[window] - res.states[:, 6:8])
+        res = solve(0.0, rigid.input_response(-w[window, 0], -w[window, 1], -w_cross))
+        force = on_road * (loads + kt * (res.profile - w[window] - res.states[:, 6:8]))
         if w_prev is not None:
             change = float(np.max(np.abs(w[window] - w_prev))
                            / max(np.max(np.abs(w[window])), 1e-300))

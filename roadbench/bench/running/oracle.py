@@ -117,13 +117,14 @@ def liftoff_inputs(task: Task, truth: Truth) -> dict:
     return kw
 
 
-def pavement_inputs(task: Task, truth: Truth) -> dict:
+def pavement_inputs(task: Task, truth: Truth, contact: bool = False) -> dict:
     """The true model of a scenario with the pavement's moving-load response, as keyword
     arguments of :func:`roadbench.estimation.pavement_response.pavement_smoother`: the
     version-2 truths (the contact state aside) with the drive's beam (its pavement and
     Galerkin modes) in place of the static compliance, and the record's first sample on
-    the drive's time axis at the task's rate."""
-    kw = oneroad_inputs(task, truth)
+    the drive's time axis at the task's rate; ``contact``: with the drive's contact state
+    at the task's samples (``airborne``, as :func:`oneroad_inputs`)."""
+    kw = oneroad_inputs(task, truth, contact=contact)
     kw.pop("compliance")
     first, rem = divmod(truth.window[0], int(truth.stride))
     if rem:
