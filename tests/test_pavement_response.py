@@ -120,6 +120,7 @@ def test_the_deflection_and_the_road_are_the_coupled_drives(on_the_road):
     assert with_beam < static / 10, (with_beam, static)
 
 
+@pytest.mark.ci  # 8-19 s: the contact-state smoother at every pass
 def test_a_wheel_in_the_air_has_no_force_on_the_pavement(lifting_off):
     drive, pavement, kw = lifting_off
     res, (with_beam, given, static) = _errors(drive, pavement, kw)
@@ -146,3 +147,6 @@ def test_a_record_off_the_pavement_is_refused(on_the_road):
     _, pavement, kw = on_the_road
     with pytest.raises(ValueError, match="must lie on the drive"):
         pavement_smoother(pavement=pavement, n_modes=10, first_sample=4000, **kw)
+    with pytest.raises(ValueError, match="airborne must be"):
+        pavement_smoother(pavement=pavement, n_modes=10, first_sample=I0,
+                          airborne=np.zeros((I1 - I0 + 1, 2), bool), **kw)

@@ -90,6 +90,9 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
                          f"must lie on the drive over the pavement (0 to {n_total - 1})")
     if not lead_in >= 0:
         raise ValueError(f"lead_in must be >= 0 s, got {lead_in}")
+    if airborne is not None and np.shape(airborne) != (n, 2):
+        raise ValueError(f"airborne must be ({n}, 2), one flag per wheel and sample, got "
+                         f"{np.shape(airborne)}")
     if max_passes < 1:
         raise ValueError(f"max_passes must be at least 1, got {max_passes}")
     prior = dict(road_var=road_var, road_rho=road_rho, noise_std=noise_std,
