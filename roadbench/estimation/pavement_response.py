@@ -29,8 +29,8 @@ its coupling). Each pass is a linear solve whose known part is the previous pass
 deflection, so the fixed point is the posterior mean of the one-road model with the
 deflection the beam's response to the estimate's forces. It differs from the posterior
 mean of the coupled linear model only in the gain's sensitivity to the deflection, of the
-order of the pavement's share of the tyre's compliance, ``kt c`` (about 1e-3 for a car's
-tyre on world 3's pavement).
+order of the pavement's share of the tyre's compliance, ``kt c`` (on world 3's pavement,
+``c`` = 4.1e-9 m/N: 4e-4 for the SUV's tyre to 1.3e-2 for the paper's vehicle's).
 """
 
 from __future__ import annotations
