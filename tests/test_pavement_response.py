@@ -3,9 +3,9 @@
 The reference is an independent computation of the same physics: the simulator's coupled
 drive (vehicle and beam iterated to a fixed point on the fine time grid, the drive's real
 tyre forces) over a known road. On its noise-free channels the smoother's deflection under
-the wheels must be the drive's, and its road as close to the drive's as the same model
-given the drive's own deflection, far closer than with the static compliance; with and
-without wheels leaving the road.
+the wheels must be the drive's and its road as close to the drive's as the same model
+given the drive's own deflection: with both wheels on the road (there far closer than with
+the static compliance) and with a wheel leaving it.
 """
 
 from __future__ import annotations

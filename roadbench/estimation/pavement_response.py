@@ -45,24 +45,7 @@ from roadbench.physics.pavement import Pavement
 from roadbench.physics.simulator import MovingLoadBeam
 from roadbench.physics.vehicle import HalfCar
 
-__all__ = ["pavement_smoother", "wheel_deflection"]
-
-
-def wheel_deflection(pavement: Pavement, n_modes: int, dt: float, speed: float,
-                     wheelbase: float, forces: np.ndarray, extra=None
-                     ) -> tuple[np.ndarray, object]:
-    """Deflection (n, 2) m, positive down, of ``pavement`` under the front and rear wheel
-    at ``t = k dt`` from the drive's start (the front wheel at the pavement's start, the
-    beam at rest) under tyre ``forces`` (n, 2) N, by ``n_modes`` Galerkin modes; ``extra``:
-    the cubic foundation's modal load (:meth:`MovingLoadBeam.cubic_load`) of a previous
-    deflection, or None. Returns the deflection and the cubic load of this one (None when
-    the foundation has no cubic term)."""
-    t = dt * np.arange(forces.shape[0])
-    x = np.column_stack([speed * t, speed * t - wheelbase])
-    beam = MovingLoadBeam(pavement, n_modes, dt, x)
-    cubic = pavement.k3 > 0
-    w, q = beam.solve(forces, extra, keep_modal=cubic)
-    return w, (beam.cubic_load(q) if cubic else None)
+__all__ = ["pavement_smoother"]
 
 
 def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tuple[str, ...],
@@ -117,6 +100,12 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
     force = on_road * (loads + kt / (1.0 + kt * c) * (res.profile - res.states[:, 6:8]))
     window = slice(first_sample, first_sample + n)
     steps = first_sample + np.arange(n)
+    # the beam under both wheels from the drive's start (front wheel at the pavement's
+    # start, the beam at rest), built once: each pass only filters new forces through it
+    t = dt * np.arange(n_total)
+    beam = MovingLoadBeam(pavement, n_modes, dt,
+                          np.column_stack([speed * t, speed * t - vehicle.wheelbase]))
+    cubic = pavement.k3 > 0
     w_prev, extra, change = None, None, np.inf
     for passes in range(1, max_passes + 1):  # noqa: B007 (passes is reported)
         forces = np.tile(loads, (n_total, 1))
@@ -125,8 +114,10 @@ def pavement_smoother(vehicle: HalfCar, y: np.ndarray, channels: list[str] | tup
             k = np.arange(first_sample)
             fade = np.exp(-(first_sample - k)[:, None] * dt / lead_in)
             forces[:first_sample] += fade * (force[0] - loads)
-        w, extra = wheel_deflection(pavement, n_modes, dt, speed, vehicle.wheelbase, forces,
-                                    extra)
+        # deflection (n_total, 2) m, positive down; the cubic foundation's modal load is
+        # that of the previous pass's deflection, as in the simulator's coupling
+        w, q = beam.solve(forces, extra, keep_modal=cubic)
+        extra = beam.cubic_load(q) if cubic else None
         # the rear wheel's deflection where it crosses a node inside each step
         w_cross = np.interp(steps + frac, np.arange(n_total), w[:, 1])
         res = solve(0.0, rigid.input_response(-w[window, 0], -w[window, 1], -w_cross))
